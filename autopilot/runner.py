@@ -56,6 +56,13 @@ _NS_PER_S = 1_000_000_000
 #: loop never waits, and a full queue drops records instead.
 LOCKSTEP_BACKLOG_RECORDS = 4096
 LOCKSTEP_BACKLOG_WAIT_S = 0.5
+#: Lockstep only: after sending its answer the loop polls the link without
+#: sleeping for up to this long before it waits in ``select``. A simulator on
+#: the same host sends the next frame within it, which saves a sleep and a
+#: wake-up (about 35 µs on a virtual machine) per frame; the cost is at most
+#: this much CPU per frame when the simulator is slower. In real time the
+#: loop never spins while waiting for telemetry (see :mod:`autopilot.scheduler`).
+LOCKSTEP_SPIN_S = 0.0005
 
 
 class StopFlag:
@@ -426,9 +433,10 @@ def _lockstep_loop(
     silent_limit_ns = round(5 * cfg.lockstep_timeout_s * _NS_PER_S)
     last_frame_ns = clock()
     warned = False
+    spin_ns = round(LOCKSTEP_SPIN_S * _NS_PER_S)
     while not stop:
         if bridge.frames == handled:
-            if io.link.wait_readable(0.05):
+            if not _spin_for_frame(io, handled, spin_ns) and io.link.wait_readable(0.05):
                 io.drain()
             now = clock()
             if bridge.frames == handled:
@@ -460,6 +468,18 @@ def _lockstep_loop(
         state["ticks"] += 1
         state["flight_time_s"] = flight_time_s
         let_the_recorder_catch_up(io.recorder)
+
+
+def _spin_for_frame(io: _Io, handled: int, spin_ns: int) -> bool:
+    """Read the link without sleeping for up to ``spin_ns``; True once a frame after ``handled`` is in."""
+    bridge, clock = io.bridge, io.clock
+    until = clock() + spin_ns
+    while True:
+        io.drain()
+        if bridge.frames != handled:
+            return True
+        if clock() >= until:
+            return False
 
 
 def let_the_recorder_catch_up(

@@ -32,6 +32,8 @@ from hil.simulator import Simulator
 from hil.wire import Encoder, FrameParser
 
 GOALS_X = {50.0: 80.0, 100.0: 40.0}
+#: The responder polls this long before it blocks (``autopilot fly`` does the same in lockstep).
+RESPONDER_SPIN_S = 0.0005
 
 
 def _cpu_s(pid: int) -> float:
@@ -53,6 +55,17 @@ def _frame_end_only(data: bytes) -> bytes:
     return b""
 
 
+def _receive(sock: socket.socket, spin_s: float) -> bytes:
+    """One datagram: polled without sleeping for up to ``spin_s`` (as the bridge does in lockstep), then blocking."""
+    until = time.perf_counter() + spin_s
+    while time.perf_counter() < until:
+        try:
+            return sock.recv(65535, socket.MSG_DONTWAIT)
+        except BlockingIOError:
+            pass
+    return sock.recv(65535)
+
+
 def over_udp(rate_hz: float, frames: int, *, pack_frames: bool, decode_all: bool) -> dict[str, float]:
     config = SimConfig(lockstep=True, control_rate_hz=rate_hz, pack_frames=pack_frames, lockstep_timeout_s=5.0)
     with run_simulator_process(config) as sim:
@@ -69,7 +82,7 @@ def over_udp(rate_hz: float, frames: int, *, pack_frames: bool, decode_all: bool
             while seen < frames + warmup:
                 if seen == warmup:
                     t0, cpu_sim0, cpu_me0, first_us = time.perf_counter(), _cpu_s(sim.pid), time.process_time(), last_us
-                data = sock.recv(65535)
+                data = _receive(sock, RESPONDER_SPIN_S)
                 for msg in parser.parse(data if decode_all else _frame_end_only(data)):
                     if msg.get_type() == "HIL_STATE_QUATERNION":
                         seen += 1

@@ -84,7 +84,16 @@ class SimConfig:
         STATUSTEXT and sending the frame again.
     pack_frames:
         Send each lockstep frame (or each real-time burst) as one UDP datagram
-        holding several MAVLink messages instead of one datagram per message.
+        holding several MAVLink messages instead of one datagram per message
+        (as PX4 and ArduPilot batch what they send over UDP). ``None``, the
+        default, packs in lockstep and not in real time.
+    lockstep_spin_s:
+        Lockstep: after sending a frame, poll the socket without sleeping for
+        up to this many wall-clock seconds before waiting in ``select``
+        (default 0.5 ms; 0 turns it off). A controller on the same host
+        usually answers within it, which saves the sleep/wake-up pair
+        (about 35 µs each way on a virtual machine) on every frame, for
+        up to that much CPU per frame when the answer is slower.
     flood_packets_per_s, flood_burst_packets:
         Token bucket on received datagrams (a datagram costs one token per
         started 280 bytes, one maximal MAVLink 2 frame); beyond it datagrams
@@ -111,7 +120,8 @@ class SimConfig:
     physics_rate_hz: float = 500.0
     control_rate_hz: float = 50.0
     lockstep_timeout_s: float = 2.0
-    pack_frames: bool = False
+    pack_frames: bool | None = None
+    lockstep_spin_s: float = 0.0005
     flood_packets_per_s: float = 20000.0
     flood_burst_packets: int = 2000
     signing: SigningConfig | None = None
@@ -138,6 +148,14 @@ class SimConfig:
         _check_positive(self.physics_rate_hz, "physics_rate_hz", maximum=20000.0)
         _check_positive(self.control_rate_hz, "control_rate_hz", maximum=self.physics_rate_hz)
         _check_positive(self.lockstep_timeout_s, "lockstep_timeout_s")
+        if self.pack_frames not in (None, True, False):
+            raise SimError(f"pack_frames: expected true, false or None (packed in lockstep only), got {self.pack_frames!r}")
+        if (
+            isinstance(self.lockstep_spin_s, bool)
+            or not isinstance(self.lockstep_spin_s, (int, float))
+            or not 0.0 <= self.lockstep_spin_s <= 0.1
+        ):
+            raise SimError(f"lockstep_spin_s: expected seconds in 0..0.1 (0 = off), got {self.lockstep_spin_s!r}")
         _check_positive(self.flood_packets_per_s, "flood_packets_per_s")
         _check_int(self.flood_burst_packets, "flood_burst_packets", 1, 10**9)
         if self.signing is not None and not isinstance(self.signing, SigningConfig):
@@ -159,6 +177,11 @@ class SimConfig:
     def telemetry_rates_hz(self) -> dict[str, float]:
         """Every telemetry message with its configured rate in Hz."""
         return {**DEFAULT_RATES_HZ, **{k: float(v) for k, v in self.rates_hz.items()}}
+
+    @property
+    def packs_frames(self) -> bool:
+        """Whether a frame or burst goes out as one datagram (``pack_frames``, or lockstep when it is ``None``)."""
+        return self.lockstep if self.pack_frames is None else self.pack_frames
 
     @property
     def steps_per_frame(self) -> int:

@@ -241,10 +241,11 @@ class Simulator:
                 housekeeping()
                 next_housekeeping = clock() + interval_s
         steps = self.config.steps_per_frame
+        spin_s = self.config.lockstep_spin_s
         while not stop():
             self._emit_frame()
+            answered = self._spin_for_answer(spin_s) if spin_s > 0.0 else False
             deadline = clock() + self.config.lockstep_timeout_s
-            answered = False
             while not answered and not stop():
                 now = clock()
                 if housekeeping is not None and now >= next_housekeeping:
@@ -259,6 +260,16 @@ class Simulator:
             if not answered:
                 return
             self._advance_to(self.vehicle.steps + steps, emit=False)
+
+    def _spin_for_answer(self, spin_s: float) -> bool:
+        """Poll the socket without sleeping for up to ``spin_s``; True when the lockstep answer came."""
+        clock = self._clock
+        until = clock() + spin_s
+        while True:
+            if self._receive(lockstep=True):
+                return True
+            if clock() >= until:
+                return False
 
     def _lockstep_timeout(self) -> None:
         self.counters["lockstep_timeouts"] += 1
@@ -376,7 +387,7 @@ class Simulator:
         sock = self._sock
         packets = [self._encoder.pack(m) for m in messages]
         self.counters["messages_out"] += len(packets)
-        if self.config.pack_frames:
+        if self.config.packs_frames:
             packets = [b"".join(packets)]
         for address in list(self._peers):
             for packet in packets:

@@ -41,7 +41,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--control-rate", type=float, default=50.0, metavar="HZ", help="lockstep frames per simulated s")
     parser.add_argument("--physics-rate", type=float, default=500.0, metavar="HZ", help="physics steps per simulated s")
     parser.add_argument("--controller-sysid", type=int, default=255, help="system id whose commands are accepted")
-    parser.add_argument("--pack-frames", action="store_true", help="one datagram per frame/burst")
+    packing = parser.add_mutually_exclusive_group()
+    packing.add_argument(
+        "--pack-frames", dest="pack_frames", action="store_const", const=True, default=None,
+        help="one datagram per frame/burst (default: in lockstep only)",
+    )
+    packing.add_argument(
+        "--no-pack-frames", dest="pack_frames", action="store_const", const=False,
+        help="one datagram per message, also in lockstep",
+    )
     add_signing_arguments(parser)
 
 
