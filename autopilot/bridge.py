@@ -59,6 +59,7 @@ from autopilot.outputs import (
 )
 from autopilot.scenario import Scenario, parse_scenario_toml
 from autopilot.telemetry import Sample, pitch_roll_from_quaternion, plausibility
+from hil import codec
 
 LEVEL_DEBUG, LEVEL_INFO, LEVEL_WARNING, LEVEL_ERROR = 1, 2, 3, 4
 
@@ -213,6 +214,7 @@ class Bridge:
             if reason := plausibility(value, signal.min, signal.max, f"base setpoint {signal.name}"):
                 raise ConfigError(f"scenario {scenario.name}: {reason}")
         self._encoder = mavlink.MAVLink(None, srcSystem=config.source_system, srcComponent=config.source_component)
+        self._seq = 0
         self._parser = mavlink.MAVLink(None)
         self._parser.robust_parsing = True
         self._datagrams = config.connect is None or config.connect.startswith(("udpin:", "udpout:", "udp:"))
@@ -297,6 +299,13 @@ class Bridge:
         counted ``truncated`` and dropped, so it cannot swallow the next datagram.
         """
         self.counters.chunks += 1
+        if self._datagrams:
+            # whole valid MAVLink 2 frames (the usual datagram) take the compiled codec; anything else pymavlink's parser
+            messages = codec.decode_datagram(data)
+            if messages is not None:
+                for msg in messages:
+                    self._on_message(msg, arrival_mono_ns)
+                return
         messages = self._parser.parse_buffer(data)
         parser = self._parser
         if self._datagrams and parser.buf_len() > 0:
@@ -530,7 +539,11 @@ class Bridge:
         return None
 
     def _encode(self, msg: Any) -> bytes:
-        return bytes(msg.pack(self._encoder))
+        """``msg`` as a MAVLink 2 frame from our system/component, with the next sequence number."""
+        encoder = self._encoder
+        data = codec.pack(msg, seq=self._seq, system_id=encoder.srcSystem, component_id=encoder.srcComponent)
+        self._seq = (self._seq + 1) % 256
+        return data
 
     def _link_packets(self, tick_mono_ns: int, out: list[bytes]) -> None:
         cfg = self.config

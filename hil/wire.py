@@ -1,7 +1,8 @@
 """MAVLink 2 framing on a datagram socket, with every rejected input counted by kind.
 
-pymavlink's generated codec (``pymavlink.dialects.v20.common``) decodes and
-encodes the messages; this module does the framing itself so that each way a
+The messages are pymavlink's (``pymavlink.dialects.v20.common``), packed and
+decoded by :mod:`hil.codec` (pymavlink's layouts, compiled; MAVLink 1 frames
+by pymavlink itself); this module does the framing so that each way a
 datagram can be wrong is told apart and counted instead of raised:
 
 =============== ====================================================================
@@ -30,6 +31,7 @@ from collections import Counter
 
 from pymavlink.dialects.v20 import common as mavlink
 
+from hil import codec
 from hil.signing import SIGNING_REJECT_KINDS, FrameSigner, SignatureChecker
 
 #: Every kind of rejected input the simulator counts, in report order.
@@ -100,9 +102,7 @@ class FrameParser:
                 i += total
                 continue
             body_end = i + header_len + payload_len
-            crc = mavlink.x25crc(data[i + 1:body_end])
-            crc.accumulate(bytes((msg_type.crc_extra,)))
-            if crc.crc != _CRC.unpack_from(data, body_end)[0]:
+            if codec.x25_crc(data[i + 1:body_end] + bytes((msg_type.crc_extra,))) != _CRC.unpack_from(data, body_end)[0]:
                 self.rejected["bad_crc"] += 1
                 i = _next_magic(data, i + 1)
                 continue
@@ -113,8 +113,11 @@ class FrameParser:
                     i += total
                     continue
             try:
-                out.append(self._mav.decode(bytearray(data[i:i + total])))
-            except mavlink.MAVError:
+                if magic == MAGIC_V2:
+                    out.append(codec.decode_frame(data[i:i + total]))
+                else:
+                    out.append(self._mav.decode(bytearray(data[i:i + total])))
+            except (mavlink.MAVError, struct.error, TypeError, ValueError):
                 self.rejected["bad_frame"] += 1
             i += total
         return out
@@ -143,7 +146,8 @@ class Encoder:
         return self._mav
 
     def pack(self, message: mavlink.MAVLink_message) -> bytes:
-        """Wire bytes of ``message``; advances the sequence number."""
-        data = message.pack(self._mav)
-        self._mav.seq = (self._mav.seq + 1) % 256
+        """Wire bytes of ``message`` (what ``message.pack(self.mav)`` gives); advances the sequence number."""
+        mav = self._mav
+        data = codec.pack(message, seq=mav.seq, system_id=mav.srcSystem, component_id=mav.srcComponent)
+        mav.seq = (mav.seq + 1) % 256
         return data if self._signer is None else self._signer.sign(data)

@@ -1,0 +1,229 @@
+"""MAVLink 2 packing and unpacking compiled from pymavlink's message definitions.
+
+pymavlink's generated classes carry each message's wire layout: the struct
+format in wire order (fields sorted by size), the map from declaration order
+to wire order, array lengths and the CRC extra byte. Its own ``pack`` and
+``decode`` interpret that layout on every call (5 µs to pack and 6–8 µs to
+decode a small message here). This module reads the layout once per class
+and then packs or unpacks a message with one ``struct`` call and a
+table-driven CRC, for about a third of that, giving pymavlink's bytes and
+pymavlink's message objects exactly (``tests/hil/test_hil_codec.py`` checks
+every message of the dialect both ways against pymavlink).
+
+Only MAVLink 2 frames are handled here; callers keep pymavlink for MAVLink 1
+and for anything :func:`decode_datagram` declines.
+
+Conventions, as pymavlink: trailing zero bytes of a MAVLink 2 payload are
+not sent (at least one byte is); a short payload is read as if padded with
+zeros; ``char`` fields are ``bytes`` with trailing NULs removed.
+"""
+
+from __future__ import annotations
+
+import binascii
+import operator
+import struct
+from collections.abc import Callable
+from typing import Any
+
+from pymavlink.dialects.v20 import common as mavlink
+
+MAGIC_V2 = 0xFD
+HEADER_LEN_V2 = 10
+CRC_LEN = 2
+SIGNATURE_LEN = 13
+IFLAG_SIGNED = 0x01
+
+_HEADER_V2 = struct.Struct("<BBBBBBBHB")
+_CRC = struct.Struct("<H")
+#: Each byte value with its bits in reverse order.
+_REVERSED = bytes(int(f"{i:08b}"[::-1], 2) for i in range(256))
+
+
+def x25_crc(data: bytes) -> int:
+    """MAVLink's checksum (CRC-16/MCRF4XX: polynomial 0x1021 reflected, start 0xFFFF, no final xor) of ``data``.
+
+    ``binascii.crc_hqx`` computes the same polynomial unreflected; feeding it
+    the bit-reversed bytes and bit-reversing its result gives the reflected
+    CRC, in C instead of a Python loop.
+    """
+    crc = binascii.crc_hqx(data.translate(_REVERSED), 0xFFFF)
+    return (_REVERSED[crc & 0xFF] << 8) | _REVERSED[crc >> 8]
+
+
+class Layout:
+    """What packing and unpacking one pymavlink message class needs, computed once."""
+
+    __slots__ = (
+        "cls", "msg_id", "crc_extra", "crc_extra_byte", "struct", "size", "_wire", "_pick", "_fields", "_chars",
+        "_names", "_template",
+    )
+
+    def __init__(self, cls: type[mavlink.MAVLink_message]) -> None:
+        self.cls = cls
+        self.msg_id = int(cls.id)
+        self.crc_extra = int(cls.crc_extra)
+        self.crc_extra_byte = bytes((self.crc_extra,))
+        self.struct = cls.unpacker
+        self.size = cls.unpacker.size
+        lengths, orders = list(cls.lengths), list(cls.orders)
+        starts = [sum(lengths[:w]) for w in range(len(lengths))]
+        # packing: wire-order attribute names, each with whether it is a numeric array to spread;
+        # some classes turn a char field into text and keep the bytes as ``_<name>_raw``, which is what goes out
+        kinds = dict(zip(cls.fieldnames, cls.fieldtypes))
+        self._wire = tuple(
+            (f"_{name}_raw" if kinds[name] == "char" and f"_{name}_raw" in _init_names(cls) else name, lengths[w] > 1)
+            for w, name in enumerate(cls.ordered_fieldnames)
+        )
+        # unpacking: declaration-order slices of the unpacked tuple
+        self._fields = tuple((starts[orders[i]], lengths[orders[i]]) for i in range(len(cls.fieldnames)))
+        self._pick: Callable[[tuple[Any, ...]], Any] | None = None
+        if all(length == 1 for length in lengths):
+            picks = [start for start, _ in self._fields]
+            self._pick = operator.itemgetter(*picks) if len(picks) > 1 else (lambda t, k=picks[0]: (t[k],))
+        self._chars = tuple(i for i, kind in enumerate(cls.fieldtypes) if kind == "char")
+        self._names = tuple(cls.fieldnames)
+        # Without char fields, ``__init__`` only stores its arguments: an instance is a copy of the
+        # attributes of one built the slow way, with the fields replaced (same object, a third of the time).
+        self._template: dict[str, Any] | None = None
+        if not self._chars:
+            self._template = dict(vars(cls(*self.fields(bytes(self.size)))))
+
+    # ------------------------------------------------------------------ pack
+    def payload(self, message: mavlink.MAVLink_message) -> bytes:
+        """The full (untruncated) payload of ``message``."""
+        values: list[Any] = []
+        for name, spread in self._wire:
+            if spread:
+                values.extend(getattr(message, name))
+            else:
+                values.append(getattr(message, name))
+        return self.struct.pack(*values)
+
+    def frame(self, payload: bytes, *, seq: int, system_id: int, component_id: int) -> bytes:
+        """An unsigned MAVLink 2 frame around ``payload`` (trailing zeros dropped, as pymavlink does)."""
+        end = len(payload)
+        while end > 1 and payload[end - 1] == 0:
+            end -= 1
+        msg_id = self.msg_id
+        body = _HEADER_V2.pack(MAGIC_V2, end, 0, 0, seq, system_id, component_id, msg_id & 0xFFFF, msg_id >> 16)
+        body += payload[:end]
+        return body + _CRC.pack(x25_crc(body[1:] + self.crc_extra_byte))
+
+    # ---------------------------------------------------------------- unpack
+    def message(self, payload: bytes) -> mavlink.MAVLink_message:
+        """The message object for a (possibly truncated) payload, as ``cls(*fields)`` builds it."""
+        values = self.fields(payload)
+        template = self._template
+        if template is None:
+            return self.cls(*values)
+        msg = self.cls.__new__(self.cls)
+        attrs = template.copy()
+        attrs.update(zip(self._names, values))
+        msg.__dict__ = attrs
+        return msg
+
+    def fields(self, payload: bytes) -> list[Any]:
+        """Field values in declaration order from a (possibly truncated) payload."""
+        size = self.size
+        if len(payload) < size:
+            payload = payload + bytes(size - len(payload))
+        elif len(payload) > size:
+            payload = payload[:size]
+        t = self.struct.unpack(payload)
+        if self._pick is not None:
+            values = list(self._pick(t))
+        else:
+            values = [t[start] if length == 1 else list(t[start:start + length]) for start, length in self._fields]
+        for i in self._chars:
+            if isinstance(values[i], bytes):
+                values[i] = values[i].rstrip(b"\x00")
+        return values
+
+
+def _init_names(cls: type[mavlink.MAVLink_message]) -> frozenset[str]:
+    """The attribute names ``cls.__init__`` uses (to see which char fields it keeps raw)."""
+    return frozenset(cls.__init__.__code__.co_names)
+
+
+_LAYOUTS: dict[type, Layout] = {}
+_LAYOUTS_BY_ID: dict[int, Layout] = {}
+
+
+def layout_of(cls: type[mavlink.MAVLink_message]) -> Layout:
+    """The :class:`Layout` of a pymavlink message class (cached)."""
+    layout = _LAYOUTS.get(cls)
+    if layout is None:
+        layout = _LAYOUTS[cls] = Layout(cls)
+    return layout
+
+
+def layout_for_id(msg_id: int) -> Layout | None:
+    """The :class:`Layout` of a message id of the dialect, ``None`` for an id it does not define."""
+    layout = _LAYOUTS_BY_ID.get(msg_id)
+    if layout is None:
+        cls = mavlink.mavlink_map.get(msg_id)
+        if cls is None:
+            return None
+        layout = _LAYOUTS_BY_ID[msg_id] = layout_of(cls)
+    return layout
+
+
+def pack(message: mavlink.MAVLink_message, *, seq: int, system_id: int, component_id: int) -> bytes:
+    """``message`` as an unsigned MAVLink 2 frame: the bytes ``message.pack(mav)`` gives with those ids."""
+    layout = layout_of(type(message))
+    return layout.frame(layout.payload(message), seq=seq, system_id=system_id, component_id=component_id)
+
+
+def decode_frame(frame: bytes | bytearray) -> mavlink.MAVLink_message:
+    """The message in one whole MAVLink 2 frame whose length, id and checksum the caller has checked.
+
+    The object is what pymavlink's ``MAVLink.decode`` returns for it (without a
+    signing key: ``_signed`` is False).
+    """
+    mlen = frame[1]
+    msg_id = frame[7] | (frame[8] << 8) | (frame[9] << 16)
+    layout = layout_for_id(msg_id)
+    if layout is None:
+        raise ValueError(f"message id {msg_id} is not in the dialect")
+    body_end = HEADER_LEN_V2 + mlen
+    msg = layout.message(bytes(frame[HEADER_LEN_V2:body_end]))
+    buf = bytearray(frame)
+    msg._msgbuf = buf
+    msg._payload = buf[6:body_end]
+    msg._crc = _CRC.unpack_from(frame, body_end)[0]
+    msg._header = mavlink.MAVLink_header(msg_id, frame[2], frame[3], mlen, frame[4], frame[5], frame[6])
+    return msg
+
+
+def decode_datagram(data: bytes) -> list[mavlink.MAVLink_message] | None:
+    """Every message of a datagram made only of whole, valid MAVLink 2 frames of the dialect.
+
+    ``None`` when anything else is in it (a MAVLink 1 frame, an unknown id, a
+    bad checksum, unknown incompatibility flags, a truncated frame, stray
+    bytes, an empty datagram): the
+    caller then parses it the careful way, counting what is wrong.
+    """
+    out = []
+    i, n = 0, len(data)
+    if n == 0:
+        return None
+    while i < n:
+        if n - i < HEADER_LEN_V2 + CRC_LEN or data[i] != MAGIC_V2 or data[i + 2] & ~IFLAG_SIGNED:
+            return None
+        mlen = data[i + 1]
+        body_end = i + HEADER_LEN_V2 + mlen
+        total = body_end + CRC_LEN + (SIGNATURE_LEN if data[i + 2] & IFLAG_SIGNED else 0)
+        if total > n:
+            return None
+        layout = layout_for_id(data[i + 7] | (data[i + 8] << 8) | (data[i + 9] << 16))
+        if layout is None:
+            return None
+        if x25_crc(data[i + 1:body_end] + layout.crc_extra_byte) != _CRC.unpack_from(data, body_end)[0]:
+            return None
+        try:
+            out.append(decode_frame(data[i:total]))
+        except (struct.error, TypeError, ValueError):
+            return None
+        i = total
+    return out
