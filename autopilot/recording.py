@@ -57,3 +57,12 @@ class FanoutRecorder:
     def queued(self) -> int:
         """The largest backlog among the recorders that report one (0 if none does)."""
         return max((getattr(r, "queued", 0) for r in self._recorders), default=0)
+
+    def pump(self, max_records: int) -> int:
+        """Let each recorder that can write on the caller's thread do so (see ``McapRecorder.pump``)."""
+        written = 0
+        for recorder in self._recorders:
+            pump = getattr(recorder, "pump", None)
+            if pump is not None:
+                written += pump(max_records)
+        return written

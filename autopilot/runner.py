@@ -63,6 +63,9 @@ LOCKSTEP_BACKLOG_WAIT_S = 0.5
 #: this much CPU per frame when the simulator is slower. In real time the
 #: loop never spins while waiting for telemetry (see :mod:`autopilot.scheduler`).
 LOCKSTEP_SPIN_S = 0.0005
+#: Lockstep only: queued log records written on the loop's thread between two
+#: reads while it waits for the next frame (see ``_spin_for_frame``).
+LOCKSTEP_PUMP_RECORDS = 4
 
 
 class StopFlag:
@@ -471,8 +474,16 @@ def _lockstep_loop(
 
 
 def _spin_for_frame(io: _Io, handled: int, spin_ns: int) -> bool:
-    """Read the link without sleeping for up to ``spin_ns``; True once a frame after ``handled`` is in."""
+    """Read the link without sleeping for up to ``spin_ns``; True once a frame after ``handled`` is in.
+
+    Between reads, a recorder that can write on this thread (``pump``) writes
+    a few queued records: the simulator is stepping, so this time is idle, and
+    using it saves handing the interpreter lock to the log writer thread and
+    back on every frame. A few records take ~15 µs, the most a frame's
+    arrival can wait for the next read.
+    """
     bridge, clock = io.bridge, io.clock
+    pump = getattr(io.recorder, "pump", None)
     until = clock() + spin_ns
     while True:
         io.drain()
@@ -480,6 +491,8 @@ def _spin_for_frame(io: _Io, handled: int, spin_ns: int) -> bool:
             return True
         if clock() >= until:
             return False
+        if pump is not None:
+            pump(LOCKSTEP_PUMP_RECORDS)
 
 
 def let_the_recorder_catch_up(

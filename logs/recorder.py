@@ -4,7 +4,7 @@ The control loop calls :meth:`McapRecorder.record` / :meth:`McapRecorder.record_
 from its own thread. Each call only appends ``(topic, mono_ns, payload)`` to a
 bounded in-memory queue (a ``collections.deque`` guarded by its length, no
 lock, no allocation beyond the tuple) and returns; when the queue is full the
-record is dropped and counted. A writer thread owns the ``mcap`` Writer: it
+record is dropped and counted. A writer thread owns the MCAP writer (:mod:`logs.mcap_writer`): it
 encodes JSON payloads, writes messages into zstd-compressed chunks, and at
 least every ``flush_period_s`` closes the chunk in progress and flushes (and
 by default fsyncs) the file, so a process killed with SIGKILL loses at most
@@ -186,6 +186,7 @@ class McapRecorder:
         "_run_end",
         "_closed",
         "_last_mono_ns",
+        "_lock",
     )
 
     def __init__(self) -> None:
@@ -297,6 +298,7 @@ class McapRecorder:
             self._previous_switch_interval_s = sys.getswitchinterval()
             sys.setswitchinterval(gil_switch_interval_s)
         self._stop = threading.Event()
+        self._lock = threading.Lock()
         self._open = True
         self._thread = threading.Thread(target=self._run_writer, name=f"mcap-writer {path.name}", daemon=True)
         self._thread.start()
@@ -318,6 +320,33 @@ class McapRecorder:
             self._records += 1
         else:
             self._dropped += 1
+
+    def pump(self, max_records: int) -> int:
+        """Write up to ``max_records`` queued records on the calling thread; how many it wrote.
+
+        For a caller with idle time that would otherwise spin (the lockstep
+        loop while the simulator steps): the records are written in that
+        time instead of on the writer thread, which saves handing the
+        interpreter lock back and forth. Never waits: if the writer thread
+        is writing, it returns 0 at once. Chunk compression, flushes and
+        fsync stay on the writer thread.
+        """
+        queue = self._queue
+        if not queue or self._error is not None or not self._lock.acquire(blocking=False):
+            return 0
+        n = 0
+        try:
+            while queue and n < max_records:
+                topic, mono_ns, payload, raw = queue.popleft()
+                self._write_one(topic, mono_ns, payload, raw)
+                n += 1
+        except Exception as exc:  # noqa: BLE001 - never into the caller's loop; the writer thread reports it
+            self._error = exc
+            self._open = False
+            queue.clear()
+        finally:
+            self._lock.release()
+        return n
 
     # -------------------------------------------------------------- counters
     @property
@@ -410,14 +439,21 @@ class McapRecorder:
             last_flush = time.monotonic()
             while True:
                 stopping = self._stop.wait(_POLL_PERIOD_S)
+                if self._error is not None:
+                    raise self._error
                 last_flush = self._drain(last_flush)
+                if self._writer.chunk_full:  # filled by pump() on another thread
+                    with self._lock:
+                        self._writer.close_chunk()
                 if time.monotonic() - last_flush >= self._flush_period_s:
-                    self._flush()
+                    with self._lock:
+                        self._flush()
                     last_flush = time.monotonic()
                 if stopping:
                     self._drain(last_flush)
                     break
-            self._finish()
+            with self._lock:
+                self._finish()
         except BaseException as exc:  # noqa: BLE001 - the thread must record any failure
             self._error = exc
             self._open = False
@@ -431,13 +467,20 @@ class McapRecorder:
         queue = self._queue
         n = 0
         while queue:
-            topic, mono_ns, payload, raw = queue.popleft()
-            self._write_one(topic, mono_ns, payload, raw)
-            n += 1
-            if n % _YIELD_EVERY == 0:
-                time.sleep(0)  # give up the GIL: a loop thread waiting for it runs now, not at the switch interval
-            if n % _FLUSH_CHECK_EVERY == 0 and time.monotonic() - last_flush >= self._flush_period_s:
-                self._flush()
+            with self._lock:
+                for _ in range(_YIELD_EVERY):
+                    if not queue:
+                        break
+                    topic, mono_ns, payload, raw = queue.popleft()
+                    self._write_one(topic, mono_ns, payload, raw)
+                    n += 1
+                if self._writer.chunk_full:
+                    self._writer.close_chunk()
+            time.sleep(0)  # give up the GIL: a loop thread waiting for it runs now, not at the switch interval
+            if n >= _FLUSH_CHECK_EVERY and time.monotonic() - last_flush >= self._flush_period_s:
+                n = 0
+                with self._lock:
+                    self._flush()
                 last_flush = time.monotonic()
         return last_flush
 
@@ -596,9 +639,9 @@ def _start_file(
     attachments: dict[str, bytes],
     log_time_ns: int,
 ) -> tuple[Any, dict[str, int], dict[str, bool]]:
-    from mcap.writer import CompressionType, Writer
+    from logs.mcap_writer import McapWriter
 
-    writer = Writer(file, chunk_size=chunk_size_bytes, compression=CompressionType.ZSTD)
+    writer = McapWriter(file, chunk_size=chunk_size_bytes)
     writer.start(profile="", library=f"hil-autopilot {software_version()}")
     writer.add_metadata(METADATA_RUN, run_metadata)
     for name, data in attachments.items():

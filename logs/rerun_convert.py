@@ -78,13 +78,28 @@ _MAVLINK2_STX, _MAVLINK1_STX = 0xFD, 0xFE
 _PWM_CENTRE_US, _PWM_HALF_TRAVEL_US = 1500.0, 500.0
 
 
-def is_servo_output_raw(frame: bytes) -> bool:
-    """Whether a raw frame's header says ``SERVO_OUTPUT_RAW`` (its CRC is checked when decoded)."""
-    if len(frame) < 10:
-        return False
-    if frame[0] == _MAVLINK2_STX:
-        return frame[7] == SERVO_OUTPUT_RAW_ID and frame[8] == 0 and frame[9] == 0
-    return frame[0] == _MAVLINK1_STX and frame[5] == SERVO_OUTPUT_RAW_ID
+def servo_output_raw_frame(data: bytes) -> bytes | None:
+    """The first frame of a raw read whose header says ``SERVO_OUTPUT_RAW``, or ``None``.
+
+    A read may hold several frames (the simulator packs a lockstep frame's
+    messages into one datagram); they are walked by their header lengths, and
+    the walk stops at bytes that do not start a frame. The CRC is checked when
+    the frame is decoded.
+    """
+    i, n = 0, len(data)
+    while n - i >= 10:
+        if data[i] == _MAVLINK2_STX:
+            total = 12 + data[i + 1] + (13 if data[i + 2] & 0x01 else 0)
+            if data[i + 7] == SERVO_OUTPUT_RAW_ID and data[i + 8] == 0 and data[i + 9] == 0:
+                return bytes(data[i:i + total])
+        elif data[i] == _MAVLINK1_STX:
+            total = 8 + data[i + 1]
+            if data[i + 5] == SERVO_OUTPUT_RAW_ID:
+                return bytes(data[i:i + total])
+        else:
+            return None
+        i += total
+    return None
 
 
 @dataclass(frozen=True)
@@ -189,12 +204,13 @@ class RerunConverter:
         when placed; one off its schema is then skipped and counted in
         :attr:`unplaceable`.
 
-        ``payload`` is the raw frame for ``/mavlink/in``: only ``SERVO_OUTPUT_RAW``
-        frames are kept (the elevator the vehicle reports), placed at arrival ``mono_ns``.
+        ``payload`` is the raw read for ``/mavlink/in``: only its ``SERVO_OUTPUT_RAW``
+        frame is kept (the elevator the vehicle reports), placed at arrival ``mono_ns``.
         """
         if topic == _RAW_IN:
-            if self._limits is not None and is_servo_output_raw(payload):
-                self._pending.append((int(mono_ns), _SERVO, payload))
+            frame = servo_output_raw_frame(payload) if self._limits is not None else None
+            if frame is not None:
+                self._pending.append((int(mono_ns), _SERVO, frame))
         elif topic in _TICK_TOPICS:
             self._add_tick_record(topic, payload)
         elif topic == channels.EVENTS.topic:

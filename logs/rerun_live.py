@@ -188,7 +188,7 @@ class RerunSink:
         flush_period_s: float = 0.1,
         close_timeout_s: float = 10.0,
     ) -> None:
-        from logs.rerun_convert import RerunConverter, is_servo_output_raw
+        from logs.rerun_convert import RerunConverter, servo_output_raw_frame
 
         if queue_size < 1:
             raise LogError(f"queue_size must be at least 1 record, got {queue_size}")
@@ -199,7 +199,7 @@ class RerunSink:
         self._recording = recording
         self._connect = connect
         self._converter = RerunConverter(limits=limits, predictor=predictor)
-        self._is_servo = is_servo_output_raw
+        self._is_servo = servo_output_raw_frame
         self._queue: deque[tuple[str, int, Mapping[str, Any] | bytes]] = deque()
         self._queue_size = queue_size
         self._flush_period_s = flush_period_s
@@ -272,7 +272,7 @@ class RerunSink:
         taken = 0
         while queue:
             topic, mono_ns, payload = queue.popleft()
-            if topic == _RAW_IN and not is_servo(payload):
+            if topic == _RAW_IN and is_servo(payload) is None:
                 self._raw_skipped += 1
                 continue
             taken += 1

@@ -263,12 +263,12 @@ def test_a_spawned_viewer_listens_on_loopback_only():
 def test_a_servo_frame_with_a_bad_crc_is_not_drawn(tmp_path, paper_controller):
     from pymavlink.dialects.v20 import common as mavlink
 
-    from logs.rerun_convert import is_servo_output_raw
+    from logs.rerun_convert import servo_output_raw_frame
 
     encoder = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
     good = bytes(encoder.servo_output_raw_encode(0, 0, 1500, 1750, 1400, 1500, 0, 0, 0, 0).pack(encoder))
     bad = good[:-2] + bytes([good[-2] ^ 0xFF, good[-1]])
-    assert is_servo_output_raw(good) and is_servo_output_raw(bad)
+    assert servo_output_raw_frame(good) == good and servo_output_raw_frame(bad) == bad
     sink = open_rerun_sink(["save", str(tmp_path / "servo.rrd")], controller=paper_controller[0])
     records = list(synthetic_records(duration_s=0.2))
     first_tick = 1 + next(i for i, r in enumerate(records) if r[0] == "/loop_timing")
@@ -285,3 +285,17 @@ def test_a_servo_frame_with_a_bad_crc_is_not_drawn(tmp_path, paper_controller):
     low, high = outputs["elevator"].min, outputs["elevator"].max
     _, values = scalars(rrd_columns(tmp_path / "servo.rrd"), lay.ELEVATOR_ACTUAL)
     assert values.tolist() == [low + 0.5 * (0.5 + 1.0) * (high - low)]
+
+
+def test_the_servo_frame_is_found_inside_a_packed_datagram():
+    from pymavlink.dialects.v20 import common as mavlink
+
+    from logs.rerun_convert import servo_output_raw_frame
+
+    encoder = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+    attitude = bytes(encoder.attitude_encode(10, 0.0, 0.05, 0.0, 0.0, 0.0, 0.0).pack(encoder))
+    servo = bytes(encoder.servo_output_raw_encode(0, 0, 1500, 1750, 1400, 1500, 0, 0, 0, 0).pack(encoder))
+    state = bytes(encoder.hil_state_quaternion_encode(10, [1, 0, 0, 0], 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0).pack(encoder))
+    assert servo_output_raw_frame(attitude + servo + state) == servo
+    assert servo_output_raw_frame(attitude + state) is None
+    assert servo_output_raw_frame(b"\x00garbage" + servo) is None  # no walking through bytes that start no frame
