@@ -86,3 +86,24 @@ def test_a_file_with_no_messages_is_still_valid():
     reader = make_reader(io.BytesIO(data), validate_crcs=True)
     assert reader.get_summary().statistics.message_count == 0
     assert list(reader.iter_messages()) == []
+
+
+def test_records_pumped_on_the_callers_thread_land_in_order_with_the_writer_threads(tmp_path):
+    from autopilot.recording import FanoutRecorder, NullRecorder
+    from logs.reader import open_run
+    from logs.recorder import McapRecorder
+
+    recorder = McapRecorder.create(tmp_path / "pumped.mcap", aircraft_name="paper", chunk_size_bytes=2048)
+    fanout = FanoutRecorder(recorder, NullRecorder())
+    pumped = 0
+    for k in range(2000):
+        recorder.record_raw("/mavlink/in", 1_000_000 + k, bytes([k % 256]) * 5)
+        if k % 3 == 0:
+            pumped += fanout.pump(4)  # the rest is left to the writer thread
+    recorder.close()
+    assert pumped > 0 and recorder.written == 2000 and recorder.dropped == 0
+    run = open_run(tmp_path / "pumped.mcap")
+    times, datas = run.raw_messages("/mavlink/in")
+    assert times.size == 2000
+    assert datas == [bytes([k % 256]) * 5 for k in range(2000)]
+    assert recorder.pump(4) == 0  # closed: nothing queued, nothing written
