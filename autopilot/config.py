@@ -34,6 +34,15 @@ Deployment keys (README, "Security" and "Deploying on a companion computer")::
     allow_remote = false                # a listening connect beyond loopback
     gcs_system = 255                    # who besides the vehicle may send commands
     reconnect_max_s = 2.0               # longest wait between reopen attempts
+
+Real-time keys (README, "The loop"; :mod:`autopilot.scheduler`)::
+
+    sched_policy = "auto"               # SCHED_FIFO when permitted; "fifo" requires it, "other" never
+    sched_priority = 50
+    lock_memory = true                  # mlockall when permitted
+    cpu_affinity = [3]                  # the CPUs the loop thread runs on (default: any)
+    spin_adaptive = true                # learn the spin margin (spin_us until then)
+    spin_max_us = 300.0                 # the learned margin's cap (and at most a fifth of the period)
 """
 
 from __future__ import annotations
@@ -45,6 +54,7 @@ from dataclasses import dataclass, field, fields, replace
 from typing import Any
 
 from autopilot.errors import ConfigError
+from autopilot.scheduler import SCHED_POLICIES
 
 OUTPUTS = ("hil", "rc-override")
 MEASUREMENTS = ("vfr_hud_attitude", "hil_state")
@@ -182,6 +192,17 @@ class FlyConfig:
     permits a listening socket beyond loopback; commands (COMMAND_LONG/INT)
     are taken only from the vehicle or ``gcs_system``; a failed link is
     reopened with backoff up to ``reconnect_max_s``.
+
+    Real time (:func:`autopilot.scheduler.enter_realtime`, for the loop
+    thread of a real-time flight only): ``sched_policy`` ``auto`` takes
+    SCHED_FIFO at ``sched_priority`` when permitted and warns (an event)
+    when not, ``fifo`` refuses to fly without it, ``other`` never takes it;
+    ``sched_fifo = true`` (``--sched-fifo``) takes it for the whole process
+    before the flight and implies ``fifo``. ``lock_memory``: ``mlockall``
+    when permitted. ``cpu_affinity``: the loop thread's CPUs. The spin
+    margin starts at ``spin_us`` and, with ``spin_adaptive``, follows the
+    measured sleep overshoot (:class:`autopilot.scheduler.SpinMargin`), at
+    most ``spin_max_us`` and a fifth of the period.
     """
 
     connect: str | None = None
@@ -213,6 +234,11 @@ class FlyConfig:
     spin_us: float = 200.0
     sched_fifo: bool = False
     sched_priority: int = 50
+    sched_policy: str = "auto"
+    lock_memory: bool = True
+    cpu_affinity: tuple[int, ...] | None = None
+    spin_adaptive: bool = True
+    spin_max_us: float = 300.0
     controller_sha256: str | None = None
     signing_key: str | None = None
     signing_link_id: int = 0
@@ -252,6 +278,22 @@ class FlyConfig:
         _check_number("spin_us", self.spin_us, 0.0, 5000.0)
         _check_bool("sched_fifo", self.sched_fifo)
         _check_int("sched_priority", self.sched_priority, 1, 99)
+        _check_choice("sched_policy", self.sched_policy, SCHED_POLICIES)
+        if self.sched_fifo and self.sched_policy == "other":
+            raise _fail("sched_policy", self.sched_policy, "'auto' or 'fifo' with sched_fifo = true")
+        _check_bool("lock_memory", self.lock_memory)
+        if self.cpu_affinity is not None:
+            cpus = self.cpu_affinity
+            if (
+                not isinstance(cpus, (list, tuple))
+                or not cpus
+                or any(isinstance(c, bool) or not isinstance(c, int) or c < 0 for c in cpus)
+                or len(set(cpus)) != len(cpus)
+            ):
+                raise _fail("cpu_affinity", cpus, "a non-empty list of distinct CPU numbers >= 0")
+            object.__setattr__(self, "cpu_affinity", tuple(cpus))
+        _check_bool("spin_adaptive", self.spin_adaptive)
+        _check_number("spin_max_us", self.spin_max_us, 0.0, 5000.0, open_lo=True)
         if self.controller_sha256 is not None and not (
             isinstance(self.controller_sha256, str)
             and len(self.controller_sha256) == 64
@@ -313,6 +355,8 @@ def _toml_value(value: Any) -> str:
         return "true" if value else "false"
     if isinstance(value, (int, float)):
         return repr(value)
+    if isinstance(value, tuple):
+        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
     if isinstance(value, str):
         escaped = value.replace("\\", "\\\\").replace('"', '\\"')
         return f'"{escaped}"'

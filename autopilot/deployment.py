@@ -3,7 +3,8 @@
 :func:`check_files` validates a :class:`~autopilot.config.FlyConfig` and
 everything it names: the controller file (its content hash, and the hash
 pinned by ``controller_sha256`` when set), the scenario, the signing key,
-the link's exposure, and that the bridge accepts the combination.
+the link's exposure, that the bridge accepts the combination, and which
+real-time settings the loop thread would get (:func:`realtime_check`).
 :func:`measure_link` listens on an open link and measures what the vehicle
 sends: its heartbeat and the rates of the telemetry the loop needs.
 
@@ -33,6 +34,7 @@ from autopilot.connection import link_exposure
 from autopilot.errors import AutopilotError, ConfigError
 from autopilot.link import check_url
 from autopilot.scenario import default_scenario_path, read_scenario_file
+from autopilot.scheduler import LEVEL_WARNING, probe_realtime, realtime_request
 from autopilot.signing import signing_config
 from design.controller_file import read_controller_file
 from design.errors import DesignError
@@ -125,7 +127,28 @@ def check_files(config: FlyConfig, *, passphrase: str | None = None) -> tuple[li
             checks.append(Check(WARN if exposure else OK, "link", exposure or f"{config.connect} (loopback or serial)"))
         except AutopilotError as exc:
             checks.append(Check(FAIL, "link", str(exc)))
+    checks.append(realtime_check(config))
     return checks, signing
+
+
+def realtime_check(config: FlyConfig) -> Check:
+    """The real-time settings the loop thread would get, found by taking and releasing them here.
+
+    :data:`FAIL` when ``sched_policy = "fifo"`` (or ``sched_fifo``) cannot be
+    had or ``cpu_affinity`` names a CPU this process may not use;
+    :data:`WARN` when ``auto`` would fly without SCHED_FIFO. This process's
+    limits are what is probed: a service started by systemd has the unit's
+    (``LimitRTPRIO``, ``LimitMEMLOCK``), so check as the service runs.
+    """
+    if config.lockstep:
+        return Check(OK, "realtime", "lockstep: the simulator is the clock, no real-time settings taken")
+    try:
+        state = probe_realtime(realtime_request(config))
+    except AutopilotError as exc:
+        return Check(FAIL, "realtime", f"{exc} (as this process runs)")
+    warned = any(level >= LEVEL_WARNING for level, _ in state.notes)
+    detail = "; ".join(text for _, text in state.messages())
+    return Check(WARN if warned else OK, "realtime", f"{detail} (as this process runs)")
 
 
 @dataclass

@@ -39,7 +39,7 @@ from pymavlink.dialects.v20 import common as mavlink
 from autopilot.bridge import Bridge, TickOutput
 from autopilot.errors import LinkError
 from autopilot.recording import Recorder
-from autopilot.scheduler import DeadlineClock
+from autopilot.scheduler import enter_realtime, loop_deadlines, realtime_request
 
 TOPIC_IN = "/mavlink/in"
 TOPIC_OUT = "/mavlink/out"
@@ -400,24 +400,32 @@ def _realtime_loop(
 ) -> None:
     cfg = io.bridge.config
     clock = io.clock
-    deadlines = DeadlineClock(cfg.period_ns, spin_ns=round(cfg.spin_us * 1000), clock=clock)
-    deadlines.start(clock() + cfg.period_ns)
-    duration_ns = round(duration_s * _NS_PER_S)
-    while not stop:
-        offset_ns = deadlines.index * deadlines.period_ns
-        if offset_ns > duration_ns:
-            break
-        deadline = deadlines.deadline_ns
-        wake = deadlines.wait(io.sleep)
-        io.drain()
-        tick_ns = clock()
-        out = io.bridge.tick(tick_ns, offset_ns / 1e9)
-        sent = io.send(out)
-        _finish_tick(io, series, out, deadline, wake, sent, deadlines.overruns, on_tick)
-        state["ticks"] += 1
-        state["flight_time_s"] = out.flight_time_s
-        deadlines.advance()
-        state["overruns"] = deadlines.overruns
+    realtime = enter_realtime(realtime_request(cfg))
+    try:
+        for level, message in realtime.messages():
+            now = clock()
+            io.recorder.record("/events", now, _log_event(now, level, "realtime", message))
+            series.events.append((now, "realtime", level, message))
+        deadlines = loop_deadlines(cfg, clock)
+        deadlines.start(clock() + cfg.period_ns)
+        duration_ns = round(duration_s * _NS_PER_S)
+        while not stop:
+            offset_ns = deadlines.index * deadlines.period_ns
+            if offset_ns > duration_ns:
+                break
+            deadline = deadlines.deadline_ns
+            wake = deadlines.wait(io.sleep)
+            io.drain()
+            tick_ns = clock()
+            out = io.bridge.tick(tick_ns, offset_ns / 1e9)
+            sent = io.send(out)
+            _finish_tick(io, series, out, deadline, wake, sent, deadlines.overruns, on_tick)
+            state["ticks"] += 1
+            state["flight_time_s"] = out.flight_time_s
+            deadlines.advance()
+            state["overruns"] = deadlines.overruns
+    finally:
+        realtime.restore()
 
 
 def _lockstep_loop(

@@ -1,4 +1,4 @@
-"""Absolute-deadline scheduling: sleep most of the way, spin the rest.
+"""Absolute-deadline scheduling: sleep most of the way, spin the rest; the loop thread's real-time settings.
 
 Deadline ``k`` is ``start_ns + k * period_ns`` on ``time.monotonic_ns()``:
 integer nanoseconds on a fixed grid, so the rate never drifts whatever each
@@ -7,21 +7,163 @@ spin_ns`` before it, the caller's ``sleep`` (which waits on the link and
 reads what arrives); then a plain ``time.sleep`` until ``spin_ns`` before it,
 so that reading a burst of packets can never run into the deadline (what
 arrives then is read right after the wake, before the tick's snapshot);
-then a spin on the clock, because the host's timers wake a sleeper about
-100 µs late at the median and epoll timeouts are rounded to milliseconds,
-while a short spin wakes within a microsecond for a few percent of a core.
+then a spin on the clock, because the host's timers wake a sleeper tens to
+hundreds of microseconds late while a spin wakes within a microsecond.
+
+How late that ``time.sleep`` wakes depends on the machine (timer slack,
+idle states, a hypervisor, other tasks), so the spin margin can be learned
+(:class:`SpinMargin`): it spins for a high quantile of the overshoots seen,
+within a share of the period.
 
 A tick that ends after the next deadline is an overrun: the missed deadlines
 are skipped (counted in ``overruns``), never run late in a burst.
+
+The loop thread's settings (:func:`enter_realtime`, undone by
+:meth:`RealtimeThread.restore`): a 1 ns timer slack (``PR_SET_TIMERSLACK``;
+Linux otherwise lets a sleep end up to 50 µs late to batch wake-ups), the
+``SCHED_FIFO`` policy when permitted (a waking FIFO thread preempts every
+normal task at once; a normal one may wait for the running task's time
+slice), memory locked when permitted (``mlockall``, no page of the process
+paged out under memory pressure) and an optional CPU affinity. Only the
+calling thread's policy, slack and affinity change; other threads (a log
+writer) keep theirs.
 """
 
 from __future__ import annotations
 
+import ctypes
 import os
+import platform
+import resource
 import time
 from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
 
 from autopilot.errors import AutopilotError
+
+#: ``sched_policy`` values: ``auto`` takes SCHED_FIFO when permitted (a warning otherwise),
+#: ``fifo`` requires it, ``other`` never takes it.
+SCHED_POLICIES = ("auto", "fifo", "other")
+
+#: The learned spin margin never exceeds this share of the period (:func:`loop_deadlines`).
+SPIN_MAX_PERIOD_SHARE = 0.2
+
+#: Event levels of :meth:`RealtimeThread.messages` (those of ``logs.channels``).
+LEVEL_INFO, LEVEL_WARNING = 2, 3
+
+_PR_SET_TIMERSLACK, _PR_GET_TIMERSLACK = 29, 30
+#: ``mlockall`` flags of the architectures that use asm-generic/mman.h (x86, ARM, RISC-V).
+_MCL_CURRENT, _MCL_FUTURE, _MCL_ONFAULT = 1, 2, 4
+_GENERIC_MMAN_MACHINES = ("x86_64", "amd64", "i386", "i686", "aarch64", "arm64", "armv6l", "armv7l", "armv8l", "riscv64")
+_CAP_IPC_LOCK = 14
+
+
+class SpinMargin:
+    """The spin margin, learned from how late the sleep before the spin wakes.
+
+    Each wait reports its overshoot (wake instant minus the instant the
+    sleep was asked to end). The margin is
+
+    .. math:: s = \\min(\\max(q_{p}(\\text{last } n \\text{ overshoots}) + g,\\ s_{min}),\\ s_{max})
+
+    with ``p = quantile``, ``g = guard_ns``, over the last ``window``
+    overshoots, recomputed every ``update_every`` of them once ``warmup``
+    have been seen (``initial_ns`` until then). A wake later than the margin
+    is a late tick, so ``1 - quantile`` bounds the share of ticks made late
+    by the sleep itself (other causes, such as a host stall during the
+    spin, come on top). The spin costs about ``s`` minus the mean overshoot
+    of CPU per tick, hence the cap ``max_ns``.
+
+    Overshoots are kept in a histogram of ``bin_ns`` bins up to ``max_ns``
+    (one above it is counted in the last bin), so an update is a scan of at
+    most ``max_ns / bin_ns`` bins and a report is two increments.
+
+    Parameters
+    ----------
+    initial_ns:
+        The margin before ``warmup`` overshoots were seen (clamped to the bounds).
+    max_ns:
+        The largest margin (the CPU budget of the spin).
+    min_ns:
+        The smallest margin (default 50 µs).
+    quantile:
+        The overshoot quantile to cover (default 0.995).
+    guard_ns:
+        Added to the quantile (default 30 µs): the time from the wake to the
+        clock read, and the quantile's own sampling error.
+    window, warmup, update_every:
+        Overshoots kept (default 2048), needed before learning (256), and
+        between updates (64).
+    bin_ns:
+        Histogram resolution (default 5 µs).
+    """
+
+    __slots__ = (
+        "initial_ns", "min_ns", "max_ns", "quantile", "guard_ns", "window", "warmup", "update_every", "bin_ns",
+        "spin_ns", "seen", "_ring", "_counts", "_since_update",
+    )
+
+    def __init__(
+        self,
+        *,
+        initial_ns: int,
+        max_ns: int,
+        min_ns: int = 50_000,
+        quantile: float = 0.995,
+        guard_ns: int = 30_000,
+        window: int = 2048,
+        warmup: int = 256,
+        update_every: int = 64,
+        bin_ns: int = 5_000,
+    ) -> None:
+        if not 0 <= min_ns <= max_ns:
+            raise AutopilotError(f"spin margin: min_ns {min_ns} and max_ns {max_ns}; allowed: 0 <= min_ns <= max_ns")
+        if not 0.0 < quantile < 1.0:
+            raise AutopilotError(f"spin margin: quantile {quantile!r}; allowed: strictly between 0 and 1")
+        if guard_ns < 0 or bin_ns <= 0:
+            raise AutopilotError(f"spin margin: guard_ns {guard_ns}, bin_ns {bin_ns}; allowed: guard_ns >= 0, bin_ns > 0")
+        if not 1 <= warmup <= window or update_every < 1:
+            raise AutopilotError(
+                f"spin margin: window {window}, warmup {warmup}, update_every {update_every}; "
+                "allowed: 1 <= warmup <= window, update_every >= 1"
+            )
+        self.initial_ns, self.min_ns, self.max_ns = int(initial_ns), int(min_ns), int(max_ns)
+        self.quantile, self.guard_ns, self.bin_ns = float(quantile), int(guard_ns), int(bin_ns)
+        self.window, self.warmup, self.update_every = int(window), int(warmup), int(update_every)
+        self.spin_ns = min(max(self.initial_ns, self.min_ns), self.max_ns)
+        self.seen = 0
+        self._ring = [0] * self.window
+        self._counts = [0] * (self.max_ns // self.bin_ns + 1)
+        self._since_update = 0
+
+    def observe(self, overshoot_ns: int) -> None:
+        """Report one sleep's overshoot (negative: it woke early, counted as 0)."""
+        top = len(self._counts) - 1
+        b = min(max(overshoot_ns, 0) // self.bin_ns, top)
+        slot = self.seen % self.window
+        if self.seen >= self.window:
+            self._counts[self._ring[slot]] -= 1
+        self._ring[slot] = b
+        self._counts[b] += 1
+        self.seen += 1
+        self._since_update += 1
+
+    def update(self) -> int:
+        """Recompute the margin if due (call it off the critical path); return it."""
+        if self.seen < self.warmup or self._since_update < self.update_every:
+            return self.spin_ns
+        self._since_update = 0
+        n = min(self.seen, self.window)
+        needed = self.quantile * n
+        total = 0
+        for b, count in enumerate(self._counts):
+            total += count
+            if total >= needed:
+                break
+        upper_ns = (b + 1) * self.bin_ns
+        self.spin_ns = min(max(upper_ns + self.guard_ns, self.min_ns), self.max_ns)
+        return self.spin_ns
 
 
 class DeadlineClock:
@@ -32,14 +174,17 @@ class DeadlineClock:
     period_ns:
         The tick period.
     spin_ns:
-        How long before a deadline to stop sleeping and spin (default 200 µs).
+        How long before a deadline to stop sleeping and spin (default 200 µs);
+        with ``margin``, the margin's current value instead.
     quiet_ns:
         How long before the spin to stop reading the link (default 300 µs).
+    margin:
+        A :class:`SpinMargin` that learns ``spin_ns`` from the waits (optional).
     clock:
         The monotonic clock in nanoseconds (default ``time.monotonic_ns``).
     """
 
-    __slots__ = ("period_ns", "spin_ns", "quiet_ns", "_clock", "start_ns", "index", "overruns")
+    __slots__ = ("period_ns", "spin_ns", "quiet_ns", "margin", "_clock", "start_ns", "index", "overruns")
 
     def __init__(
         self,
@@ -47,10 +192,12 @@ class DeadlineClock:
         *,
         spin_ns: int = 200_000,
         quiet_ns: int = 300_000,
+        margin: SpinMargin | None = None,
         clock: Callable[[], int] = time.monotonic_ns,
     ) -> None:
         self.period_ns = int(period_ns)
-        self.spin_ns = int(spin_ns)
+        self.margin = margin
+        self.spin_ns = int(spin_ns) if margin is None else margin.spin_ns
         self.quiet_ns = int(quiet_ns)
         self._clock = clock
         self.start_ns = 0
@@ -72,24 +219,33 @@ class DeadlineClock:
 
         ``sleep(seconds)`` is called while more than ``quiet_ns + spin_ns``
         remain (it may return early, e.g. when a packet arrives); then
-        ``time.sleep`` to ``spin_ns`` before the deadline; the last stretch spins.
+        ``time.sleep`` to ``spin_ns`` before the deadline (its overshoot is
+        reported to the margin); the last stretch spins.
         """
         deadline = self.deadline_ns
         clock = self._clock
+        spin_ns = self.spin_ns
         now = clock()
-        busy_ns = self.quiet_ns + self.spin_ns
+        busy_ns = self.quiet_ns + spin_ns
         while deadline - now > busy_ns:
             sleep((deadline - now - busy_ns) / 1e9)
             now = clock()
-        if deadline - now > self.spin_ns:
-            time.sleep((deadline - now - self.spin_ns) / 1e9)
+        if deadline - now > spin_ns:
+            time.sleep((deadline - now - spin_ns) / 1e9)
             now = clock()
+            if self.margin is not None:
+                self.margin.observe(now - (deadline - spin_ns))
         while now < deadline:
             now = clock()
         return now
 
     def advance(self) -> int:
-        """Move to the next deadline not yet past; return how many were skipped (overruns)."""
+        """Move to the next deadline not yet past; return how many were skipped (overruns).
+
+        With a margin, its update (if due) happens here, after the tick's work.
+        """
+        if self.margin is not None:
+            self.spin_ns = self.margin.update()
         self.index += 1
         now = self._clock()
         missed = 0
@@ -110,3 +266,253 @@ def enable_sched_fifo(priority: int) -> None:
         raise AutopilotError(
             f"sched_fifo: not permitted (priority {priority}); run as root or with CAP_SYS_NICE, or turn it off"
         ) from exc
+
+
+# ------------------------------------------------------------------ the loop thread's settings
+
+
+@dataclass(frozen=True)
+class RealtimeRequest:
+    """What the real-time loop thread asks for (from the ``FlyConfig``).
+
+    ``sched_policy``: ``auto`` (SCHED_FIFO at ``sched_priority`` when
+    permitted, otherwise the normal policy and a warning), ``fifo`` (SCHED_FIFO
+    or :class:`~autopilot.errors.AutopilotError`), ``other`` (never).
+    ``lock_memory``: ``mlockall`` when permitted (CAP_IPC_LOCK or an
+    unlimited RLIMIT_MEMLOCK: a finite limit would make later allocations
+    fail). ``cpus``: the CPUs to run on (``None``: leave the affinity).
+    ``timer_slack_ns``: the thread's timer slack (``None``: leave it).
+    """
+
+    sched_policy: str = "auto"
+    sched_priority: int = 50
+    lock_memory: bool = True
+    cpus: tuple[int, ...] | None = None
+    timer_slack_ns: int | None = 1
+
+    def __post_init__(self) -> None:
+        if self.sched_policy not in SCHED_POLICIES:
+            raise AutopilotError(f"sched_policy: got {self.sched_policy!r}, allowed: {', '.join(SCHED_POLICIES)}")
+        if not 1 <= self.sched_priority <= 99:
+            raise AutopilotError(f"sched_priority: got {self.sched_priority!r}, allowed: 1 to 99")
+        if self.cpus is not None and (not self.cpus or any(c < 0 for c in self.cpus)):
+            raise AutopilotError(f"cpu_affinity: got {self.cpus!r}, allowed: a non-empty list of CPU numbers >= 0")
+        if self.timer_slack_ns is not None and self.timer_slack_ns < 1:
+            raise AutopilotError(f"timer slack: got {self.timer_slack_ns!r} ns, allowed: >= 1 ns")
+
+
+@dataclass
+class RealtimeThread:
+    """What :func:`enter_realtime` changed on the calling thread, and how to undo it.
+
+    ``policy`` is what the thread runs under (``"SCHED_FIFO 50"``,
+    ``"SCHED_OTHER"``); ``notes`` say what was not applied and why.
+    """
+
+    policy: str
+    timer_slack_ns: int | None
+    memory_locked: bool
+    cpus: tuple[int, ...] | None
+    notes: list[tuple[int, str]] = field(default_factory=list)
+    _undo: list[Callable[[], None]] = field(default_factory=list, repr=False)
+
+    def messages(self) -> list[tuple[int, str]]:
+        """``(level, text)`` lines for the run's events: what applies, then each refusal."""
+        slack = "default timer slack" if self.timer_slack_ns is None else f"timer slack {self.timer_slack_ns} ns"
+        memory = "memory locked" if self.memory_locked else "memory not locked"
+        cpus = "any CPU" if self.cpus is None else f"CPUs {list(self.cpus)}"
+        return [(LEVEL_INFO, f"real-time loop thread: {self.policy}, {slack}, {memory}, {cpus}")] + self.notes
+
+    def restore(self) -> None:
+        """Undo every change, last first (each undo is attempted; none raises)."""
+        while self._undo:
+            undo = self._undo.pop()
+            try:
+                undo()
+            except OSError:
+                pass
+
+
+def _libc() -> ctypes.CDLL:
+    return ctypes.CDLL(None, use_errno=True)
+
+
+def get_timer_slack_ns() -> int | None:
+    """The calling thread's timer slack in ns (``None`` where ``prctl`` is not available)."""
+    if not platform.system() == "Linux":
+        return None
+    return int(_libc().prctl(_PR_GET_TIMERSLACK, ctypes.c_ulong(0), ctypes.c_ulong(0), ctypes.c_ulong(0), ctypes.c_ulong(0)))
+
+
+def set_timer_slack_ns(slack_ns: int) -> None:
+    """Set the calling thread's timer slack (Linux ``PR_SET_TIMERSLACK``; no privilege needed)."""
+    libc = _libc()
+    if libc.prctl(_PR_SET_TIMERSLACK, ctypes.c_ulong(slack_ns), ctypes.c_ulong(0), ctypes.c_ulong(0), ctypes.c_ulong(0)) != 0:
+        errno = ctypes.get_errno()
+        raise OSError(errno, f"prctl(PR_SET_TIMERSLACK, {slack_ns}): {os.strerror(errno)}")
+
+
+def _policy_name(policy: int, priority: int) -> str:
+    if policy == getattr(os, "SCHED_FIFO", -1):
+        return f"SCHED_FIFO {priority}"
+    if policy == getattr(os, "SCHED_RR", -1):
+        return f"SCHED_RR {priority}"
+    return "SCHED_OTHER" if policy == getattr(os, "SCHED_OTHER", 0) else f"policy {policy}"
+
+
+def _rlimit_text(limit: int) -> str:
+    return "unlimited" if limit == resource.RLIM_INFINITY else str(limit)
+
+
+def fifo_refusal_hint(priority: int) -> str:
+    """Why SCHED_FIFO at ``priority`` may be refused here, and the ways to permit it."""
+    soft, _ = resource.getrlimit(resource.RLIMIT_RTPRIO)
+    return (
+        f"RLIMIT_RTPRIO is {_rlimit_text(soft)}; permit it with LimitRTPRIO={priority} or more in the systemd unit, "
+        f"`ulimit -r {priority}` (limits.conf rtprio), CAP_SYS_NICE or root (a container or a cgroup without "
+        "real-time runtime refuses it even to root)"
+    )
+
+
+def _status_field(name: str) -> str | None:
+    try:
+        with open("/proc/self/status", encoding="ascii") as status:
+            for line in status:
+                if line.startswith(name + ":"):
+                    return line.split(":", 1)[1].strip()
+    except OSError:
+        return None
+    return None
+
+
+def memory_lock_permitted() -> tuple[bool, str]:
+    """Whether ``mlockall`` of everything, now and later, can be done safely here, and why not."""
+    if platform.system() != "Linux" or platform.machine().lower() not in _GENERIC_MMAN_MACHINES:
+        return False, f"not supported on {platform.system()} {platform.machine()}"
+    soft, _ = resource.getrlimit(resource.RLIMIT_MEMLOCK)
+    if soft == resource.RLIM_INFINITY:
+        return True, "RLIMIT_MEMLOCK unlimited"
+    caps = _status_field("CapEff")
+    if caps is not None and int(caps, 16) >> _CAP_IPC_LOCK & 1:
+        return True, "CAP_IPC_LOCK"
+    return False, (
+        f"RLIMIT_MEMLOCK is {_rlimit_text(soft)} bytes without CAP_IPC_LOCK (allocations beyond it would fail "
+        "in flight); permit it with LimitMEMLOCK=infinity in the systemd unit or `ulimit -l unlimited`"
+    )
+
+
+def _lock_memory(state: RealtimeThread) -> None:
+    permitted, why = memory_lock_permitted()
+    if not permitted:
+        state.notes.append((LEVEL_INFO, f"memory not locked: {why}"))
+        return
+    locked = _status_field("VmLck")
+    if locked is not None and locked.split()[0] != "0":
+        state.notes.append((LEVEL_INFO, f"memory not locked by the loop: the process already holds {locked} locked"))
+        return
+    libc = _libc()
+    if libc.mlockall(_MCL_CURRENT | _MCL_FUTURE | _MCL_ONFAULT) != 0:
+        errno = ctypes.get_errno()
+        state.notes.append((LEVEL_INFO, f"memory not locked: mlockall: {os.strerror(errno)}"))
+        return
+    state.memory_locked = True
+
+    def unlock() -> None:
+        libc.munlockall()
+
+    state._undo.append(unlock)
+
+
+def _take_fifo(request: RealtimeRequest, state: RealtimeThread) -> None:
+    policy, priority = os.sched_getscheduler(0), os.sched_getparam(0).sched_priority
+    if policy == os.SCHED_FIFO and priority >= request.sched_priority:
+        state.policy = _policy_name(policy, priority)
+        return
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(request.sched_priority))
+    except OSError as exc:
+        text = (
+            f"SCHED_FIFO {request.sched_priority} not permitted ({exc.strerror}): the loop runs "
+            f"{_policy_name(policy, priority)}, where a wake-up can wait for another task's time slice "
+            f"(ms late under load); {fifo_refusal_hint(request.sched_priority)}; sched_policy = \"other\" "
+            "silences this"
+        )
+        if request.sched_policy == "fifo":
+            raise AutopilotError(f"sched_policy = \"fifo\": {text}") from exc
+        state.notes.append((LEVEL_WARNING, text))
+        return
+    state.policy = _policy_name(os.SCHED_FIFO, request.sched_priority)
+
+    def back() -> None:
+        os.sched_setscheduler(0, policy, os.sched_param(priority))
+
+    state._undo.append(back)
+
+
+def _set_cpus(cpus: tuple[int, ...], state: RealtimeThread) -> None:
+    allowed = os.sched_getaffinity(0)
+    if not set(cpus) <= allowed:
+        raise AutopilotError(f"cpu_affinity: got {list(cpus)}, allowed: CPUs this process may use, {sorted(allowed)}")
+    os.sched_setaffinity(0, cpus)
+    state.cpus = tuple(sorted(cpus))
+    state._undo.append(lambda: os.sched_setaffinity(0, allowed))
+
+
+def enter_realtime(request: RealtimeRequest) -> RealtimeThread:
+    """Apply ``request`` to the calling thread; undo with :meth:`RealtimeThread.restore`.
+
+    Raises :class:`~autopilot.errors.AutopilotError` (after undoing what was
+    done) when ``sched_policy`` is ``fifo`` and SCHED_FIFO is refused, or
+    when ``cpus`` names a CPU this process may not use. Anything else that
+    is not permitted is skipped and said in :meth:`RealtimeThread.messages`.
+    On a platform without these calls (not Linux) nothing is changed.
+    """
+    if not hasattr(os, "sched_setscheduler"):
+        if request.sched_policy == "fifo":
+            raise AutopilotError("sched_policy = \"fifo\": this platform has no sched_setscheduler")
+        return RealtimeThread("platform default", None, False, None, [(LEVEL_INFO, "no real-time settings on this platform")])
+    state = RealtimeThread(_policy_name(os.sched_getscheduler(0), os.sched_getparam(0).sched_priority), None, False, None)
+    try:
+        if request.timer_slack_ns is not None and platform.system() == "Linux":
+            previous = get_timer_slack_ns()
+            set_timer_slack_ns(request.timer_slack_ns)
+            state.timer_slack_ns = request.timer_slack_ns
+            if previous is not None and previous > 0:
+                state._undo.append(lambda: set_timer_slack_ns(previous))
+        if request.cpus is not None:
+            _set_cpus(request.cpus, state)
+        if request.lock_memory:
+            _lock_memory(state)
+        if request.sched_policy != "other":
+            _take_fifo(request, state)
+    except BaseException:
+        state.restore()
+        raise
+    return state
+
+
+def probe_realtime(request: RealtimeRequest) -> RealtimeThread:
+    """What :func:`enter_realtime` would do here, found by doing it and undoing it at once."""
+    state = enter_realtime(request)
+    state.restore()
+    return state
+
+
+def realtime_request(config: Any) -> RealtimeRequest:
+    """The :class:`RealtimeRequest` of a ``FlyConfig`` (``sched_fifo = true`` means ``fifo``)."""
+    policy = "fifo" if config.sched_fifo else config.sched_policy
+    return RealtimeRequest(policy, config.sched_priority, config.lock_memory, config.cpu_affinity)
+
+
+def loop_deadlines(config: Any, clock: Callable[[], int] = time.monotonic_ns) -> DeadlineClock:
+    """The :class:`DeadlineClock` of a ``FlyConfig``: its period, ``spin_us``, and the learned margin if asked.
+
+    The learned margin is at most ``spin_max_us`` and a fifth of the period
+    (:data:`SPIN_MAX_PERIOD_SHARE`), at least 50 µs (or that cap if lower).
+    """
+    spin_ns = round(config.spin_us * 1000)
+    margin = None
+    if config.spin_adaptive:
+        max_ns = min(round(config.spin_max_us * 1000), round(SPIN_MAX_PERIOD_SHARE * config.period_ns))
+        margin = SpinMargin(initial_ns=spin_ns, max_ns=max_ns, min_ns=min(50_000, max_ns))
+    return DeadlineClock(config.period_ns, spin_ns=spin_ns, margin=margin, clock=clock)

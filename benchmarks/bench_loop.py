@@ -1,25 +1,32 @@
 """Benchmark of the fixed-rate loop against the real simulator over UDP.
 
-    PYTHONPATH=. python benchmarks/bench_loop.py            # 30 s per run (about 4 min)
+    PYTHONPATH=. python benchmarks/bench_loop.py            # 30 s per run (about 6 min)
     PYTHONPATH=. python benchmarks/bench_loop.py --quick    # 5 s per run
-    PYTHONPATH=. python benchmarks/bench_loop.py --sched-fifo   # this loop under SCHED_FIFO (root)
+    PYTHONPATH=. python benchmarks/bench_loop.py --sched-fifo   # the default rows must get SCHED_FIFO
 
 Side by side, each against a fresh built-in simulator (``hil``, its own
 process, real time, telemetry requested at the loop rate):
 
 * this loop (``autopilot.runner.fly``: absolute deadlines, sleep in
-  ``select`` until ``spin_us`` before the deadline, then spin) at 50, 100
-  and 400 Hz;
+  ``select`` until the spin margin before the deadline, then spin) at 50,
+  100 and 400 Hz, twice: with the default config (``sched_policy = "auto"``:
+  SCHED_FIFO when permitted, as for root here) and with ``sched_policy =
+  "other"`` (what a user without the permission gets). Both have the 1 ns
+  timer slack, the memory lock when permitted and the learned spin margin.
+  The ``policy`` column is what the loop thread really ran under (read in
+  the loop at its first tick), and each goal is judged per policy, labelled;
 * a naive loop at the same rates: ``time.sleep(period)`` after each tick,
-  same Bridge, same link, same reads.
+  same Bridge, same link, same reads, the normal policy.
 
 Per run: wake-up lateness p50/p99/p99.9/max (this loop: wake minus the
 absolute deadline; naive: wake minus the instant it asked to wake), achieved
 rate (ticks over the span of the tick instants) and its error, overruns
-(deadlines skipped), CPU per tick and share of one core (process CPU time,
-no recorder), and telemetry-to-command latency p50/p99 (arrival of the
-freshest measurement the tick used to the command sent; in real time this
-includes the wait for the next tick, up to one period).
+(deadlines skipped), CPU per tick and share of one core (process CPU time
+from the first tick to the last, no recorder; the one-off start of a flight,
+waiting for the vehicle and locking memory, about 20 ms, is not in it), and
+telemetry-to-command latency p50/p99 (arrival of the freshest measurement
+the tick used to the command sent; in real time this includes the wait for
+the next tick, up to one period).
 
 Then lockstep with logging on (a real MCAP file): simulated seconds per
 wall-clock second at 50 and 100 Hz, and frame-to-command latency (arrival of
@@ -50,7 +57,6 @@ from autopilot.recording import NullRecorder  # noqa: E402
 from autopilot.runner import fly, wait_for_vehicle  # noqa: E402
 from autopilot.runner import _Io  # noqa: E402  (the same reads the loop does)
 from autopilot.scenario import parse_scenario_toml  # noqa: E402
-from autopilot.scheduler import enable_sched_fifo  # noqa: E402
 from design.aircraft_file import builtin_aircraft_path, read_aircraft_file  # noqa: E402
 from design.controller_file import controller_document, parse_controller_document  # noqa: E402
 from design.pipeline import design_controller  # noqa: E402
@@ -82,21 +88,48 @@ def _pct(values: np.ndarray, q: float) -> float:
     return float(np.percentile(values, q)) if len(values) else float("nan")
 
 
-def run_this_loop(controller, rate_hz: float, duration_s: float) -> dict[str, float]:
+def _policy_name(policy: int, priority: int) -> str:
+    return f"FIFO {priority}" if policy == os.SCHED_FIFO else "OTHER" if policy == os.SCHED_OTHER else str(policy)
+
+
+class _TickCpu:
+    """``on_tick``: process CPU and monotonic time at the first and the latest tick, and the thread's policy."""
+
+    def __init__(self) -> None:
+        self.first: tuple[float, int] | None = None
+        self.last: tuple[float, int] = (0.0, 0)
+        self.policy = "?"
+
+    def __call__(self, out) -> None:
+        now = (time.process_time(), time.monotonic_ns())
+        if self.first is None:
+            self.first = now
+            self.policy = _policy_name(os.sched_getscheduler(0), os.sched_getparam(0).sched_priority)
+        self.last = now
+
+    def cpu_and_wall_s(self) -> tuple[float, float]:
+        return self.last[0] - self.first[0], (self.last[1] - self.first[1]) / 1e9
+
+
+def run_this_loop(controller, rate_hz: float, duration_s: float, *, sched_policy: str = "auto") -> dict[str, float]:
     scenario = parse_scenario_toml(HOLD, source="hold")
-    config = FlyConfig(rate_hz=rate_hz, heartbeat_wait_s=30.0)
+    config = FlyConfig(rate_hz=rate_hz, heartbeat_wait_s=30.0, sched_policy=sched_policy)
+    tick_cpu = _TickCpu()
     with run_simulator_process(_sim(rate_hz, lockstep=False)) as sim:
         bridge = Bridge(controller, scenario, config)
         with MavlinkLink(sim.connect_url) as link:
-            cpu0 = time.process_time()
-            result = fly(bridge, link, NullRecorder(), duration_s=duration_s)
-            cpu_s = time.process_time() - cpu0
+            result = fly(bridge, link, NullRecorder(), duration_s=duration_s, on_tick=tick_cpu)
     s = result.series
     ticks = np.asarray(s.tick_mono_ns, dtype=np.int64)
-    return _row(
-        "this loop", rate_hz, np.asarray(s.lateness_us), ticks, result.overruns, cpu_s, result.wall_s,
+    cpu_s, wall_s = tick_cpu.cpu_and_wall_s()
+    row = _row(
+        "this loop", rate_hz, np.asarray(s.lateness_us), ticks, result.overruns, cpu_s, wall_s,
         np.asarray(s.telemetry_to_command_us),
     )
+    row["policy"] = tick_cpu.policy
+    row["config"] = f"sched_policy={sched_policy}"
+    row["settings"] = "; ".join(e[3] for e in s.events if e[1] == "realtime")
+    return row
 
 
 def run_naive_loop(controller, rate_hz: float, duration_s: float) -> dict[str, float]:
@@ -109,7 +142,7 @@ def run_naive_loop(controller, rate_hz: float, duration_s: float) -> dict[str, f
             io = _Io(bridge, link, NullRecorder(), time.monotonic_ns)
             wait_for_vehicle(io, config.heartbeat_wait_s)
             lateness, ticks, t2c = [], [], []
-            cpu0 = time.process_time()
+            tick_cpu = _TickCpu()
             start = time.monotonic_ns()
             k = 0
             while True:
@@ -126,13 +159,16 @@ def run_naive_loop(controller, rate_hz: float, duration_s: float) -> dict[str, f
                 ticks.append(tick_ns)
                 arrival = out.telemetry_arrival_mono_ns
                 t2c.append(np.nan if arrival is None else (sent - arrival) / 1e3)
+                tick_cpu(out)
                 k += 1
-            cpu_s = time.process_time() - cpu0
-            wall_s = (time.monotonic_ns() - start) / 1e9
+            cpu_s, wall_s = tick_cpu.cpu_and_wall_s()
             io.send(bridge.stop(time.monotonic_ns(), "benchmark end"))
-    return _row(
+    row = _row(
         "naive sleep", rate_hz, np.array(lateness), np.array(ticks, dtype=np.int64), 0, cpu_s, wall_s, np.array(t2c)
     )
+    row["policy"] = tick_cpu.policy
+    row["config"] = "time.sleep"
+    return row
 
 
 def _row(name, rate_hz, lateness_us, ticks_ns, overruns, cpu_s, wall_s, t2c_us) -> dict[str, float]:
@@ -149,7 +185,7 @@ def _row(name, rate_hz, lateness_us, ticks_ns, overruns, cpu_s, wall_s, t2c_us) 
         "achieved_hz": achieved,
         "rate_error_pct": 100.0 * (achieved - rate_hz) / rate_hz,
         "overruns": overruns,
-        "cpu_per_tick_us": 1e6 * cpu_s / len(ticks_ns),
+        "cpu_per_tick_us": 1e6 * cpu_s / max(len(ticks_ns) - 1, 1),
         "cpu_pct": 100.0 * cpu_s / wall_s,
         "t2c_p50_us": _pct(t2c_us, 50),
         "t2c_p99_us": _pct(t2c_us, 99),
@@ -195,36 +231,43 @@ def run_lockstep(controller, controller_text: str, rate_hz: float, flight_s: flo
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--quick", action="store_true", help="5 s per run instead of 30 s")
-    parser.add_argument("--sched-fifo", action="store_true", help="run this loop under SCHED_FIFO (needs root)")
+    parser.add_argument(
+        "--sched-fifo", action="store_true",
+        help="the default rows with sched_policy = fifo (refused without the permission) instead of auto",
+    )
     args = parser.parse_args()
     duration_s = 5.0 if args.quick else 30.0
     controllers = {rate: _controller(rate) for rate in RATES_HZ}
+    default_policy = "fifo" if args.sched_fifo else "auto"
     rows = []
     for rate in RATES_HZ:
-        if args.sched_fifo:
-            enable_sched_fifo(50)
-        rows.append(run_this_loop(controllers[rate][0], rate, duration_s))
-        if args.sched_fifo:
-            os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+        rows.append(run_this_loop(controllers[rate][0], rate, duration_s, sched_policy=default_policy))
+        rows.append(run_this_loop(controllers[rate][0], rate, duration_s, sched_policy="other"))
         rows.append(run_naive_loop(controllers[rate][0], rate, duration_s))
         print(f"  done {rate:g} Hz", file=sys.stderr)
     flight_s = 30.0 if args.quick else 120.0
     lock = [run_lockstep(*controllers[rate], rate, flight_s) for rate in (50.0, 100.0)]
 
-    print(f"\nReal time against the simulator over UDP, {duration_s:g} s per run"
-          f"{' (this loop under SCHED_FIFO)' if args.sched_fifo else ''}:\n")
-    head = (f"{'loop':<12} {'Hz':>5} {'ticks':>6} {'late p50':>9} {'p99':>8} {'p99.9':>8} {'max':>8} "
-            f"{'achieved Hz':>12} {'err %':>8} {'overruns':>8} {'cpu/tick':>9} {'cpu %':>6} {'t2c p50':>8} {'t2c p99':>8}")
+    print(f"\nReal time against the simulator over UDP, {duration_s:g} s per run "
+          f"(policy: what the loop thread ran under):\n")
+    head = (f"{'loop':<12} {'config':<19} {'policy':<8} {'Hz':>5} {'ticks':>6} {'late p50':>9} {'p99':>8} {'p99.9':>8} "
+            f"{'max':>8} {'achieved Hz':>12} {'err %':>8} {'overruns':>8} {'cpu/tick':>9} {'cpu %':>6} "
+            f"{'t2c p50':>8} {'t2c p99':>8}")
     print(head)
     print("-" * len(head))
     for r in rows:
         print(
-            f"{r['loop']:<12} {r['rate_hz']:>5.0f} {r['ticks']:>6} {r['late_p50_us']:>9.1f} {r['late_p99_us']:>8.1f} "
-            f"{r['late_p999_us']:>8.1f} {r['late_max_us']:>8.0f} {r['achieved_hz']:>12.4f} {r['rate_error_pct']:>8.4f} "
-            f"{r['overruns']:>8} {r['cpu_per_tick_us']:>9.1f} {r['cpu_pct']:>6.2f} {r['t2c_p50_us']:>8.0f} {r['t2c_p99_us']:>8.0f}"
+            f"{r['loop']:<12} {r['config']:<19} {r['policy']:<8} {r['rate_hz']:>5.0f} {r['ticks']:>6} "
+            f"{r['late_p50_us']:>9.1f} {r['late_p99_us']:>8.1f} {r['late_p999_us']:>8.1f} {r['late_max_us']:>8.0f} "
+            f"{r['achieved_hz']:>12.4f} {r['rate_error_pct']:>8.4f} {r['overruns']:>8} {r['cpu_per_tick_us']:>9.1f} "
+            f"{r['cpu_pct']:>6.2f} {r['t2c_p50_us']:>8.0f} {r['t2c_p99_us']:>8.0f}"
         )
     print("(µs; lateness of this loop is wake minus the absolute deadline, of the naive loop wake minus the "
-          "instant it asked for; t2c includes the wait for the next tick)")
+          "instant it asked for; t2c includes the wait for the next tick; cpu from the first tick to the last)")
+    for config in dict.fromkeys(r["config"] for r in rows if r["loop"] == "this loop"):
+        settings = dict.fromkeys(r["settings"] for r in rows if r["config"] == config)
+        print(f"  {config}: " + " | ".join(f"{r['rate_hz']:g} Hz {r['settings']}" for r in rows if r["config"] == config)
+              if len(settings) > 1 else f"  {config}: {next(iter(settings))}")
     print(f"\nLockstep with MCAP logging on, {flight_s:g} s of flight:\n")
     print(f"{'Hz':>5} {'ticks':>6} {'x real time':>12} {'frame->cmd p50':>15} {'p99':>8} {'compute p50':>12} {'log MiB':>8} {'dropped':>8}")
     for r in lock:
@@ -233,21 +276,29 @@ def main() -> int:
             f"{r['f2c_p99_us']:>8.0f} {r['compute_p50_us']:>12.0f} {r['log_bytes'] / 2**20:>8.2f} {r['dropped']:>8}"
         )
 
-    ours = {r["rate_hz"]: r for r in rows if r["loop"] == "this loop"}
     lock100 = next(r for r in lock if r["rate_hz"] == 100.0)
-    goals = [
-        ("lateness p50 <= 5 µs at 100 and 400 Hz", max(ours[100.0]["late_p50_us"], ours[400.0]["late_p50_us"]), 5.0),
-        ("lateness p99 <= 100 µs at 100 and 400 Hz", max(ours[100.0]["late_p99_us"], ours[400.0]["late_p99_us"]), 100.0),
-        ("achieved rate within 0.01 % (worst |error| %)", max(abs(r["rate_error_pct"]) for r in ours.values()), 0.01),
-        ("no overruns at 100 Hz", ours[100.0]["overruns"], 0),
-        ("frame-to-command p99 < 300 µs (lockstep 100 Hz)", lock100["f2c_p99_us"], 300.0),
-        ("CPU < 10 % of one core at 100 Hz", ours[100.0]["cpu_pct"], 10.0),
-        ("lockstep >= 40x real time at 100 Hz, logging on", lock100["realtime_factor"], 40.0),
+    goals = []
+    for config in dict.fromkeys(r["config"] for r in rows if r["loop"] == "this loop"):
+        ours = {r["rate_hz"]: r for r in rows if r["config"] == config}
+        policies = sorted({r["policy"] for r in ours.values()})
+        label = f"[{', '.join(policies)}; {config}]"
+        goals += [
+            (f"{label} lateness p50 <= 5 µs at 100 and 400 Hz",
+             max(ours[100.0]["late_p50_us"], ours[400.0]["late_p50_us"]), 5.0),
+            (f"{label} lateness p99 <= 100 µs at 100 and 400 Hz",
+             max(ours[100.0]["late_p99_us"], ours[400.0]["late_p99_us"]), 100.0),
+            (f"{label} achieved rate within 0.01 % (worst |error| %)",
+             max(abs(r["rate_error_pct"]) for r in ours.values()), 0.01),
+            (f"{label} no overruns at 100 Hz", ours[100.0]["overruns"], 0),
+            (f"{label} CPU < 10 % of one core at 100 Hz", ours[100.0]["cpu_pct"], 10.0),
+        ]
+    goals += [
+        ("[lockstep] frame-to-command p99 < 300 µs at 100 Hz", lock100["f2c_p99_us"], 300.0),
     ]
-    print("\nGoals:\n")
-    for name, value, goal in goals:
-        met = value >= goal if "real time" in name and "x" in name else value <= goal
-        print(f"  {'MET ' if met else 'MISS'}  {name:<52} measured {value:.4g}  goal {goal:g}")
+    at_least = [("[lockstep] >= 40x real time at 100 Hz, logging on", lock100["realtime_factor"], 40.0)]
+    print("\nGoals (each real-time goal judged for each config, labelled with the policy its rows ran under):\n")
+    for name, value, goal, met in [(*g, g[1] <= g[2]) for g in goals] + [(*g, g[1] >= g[2]) for g in at_least]:
+        print(f"  {'MET ' if met else 'MISS'}  {name:<74} measured {value:.4g}  goal {goal:g}")
     return 0
 
 

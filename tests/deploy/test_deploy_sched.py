@@ -1,0 +1,103 @@
+"""Real-time settings of a deployment: what ``autopilot check`` reports, and that the shipped unit permits them.
+
+``realtime_check`` probes the settings for real (takes and releases them in
+this process). The refusal is a real one: as root, ``autopilot check`` is
+run as user ``nobody`` (``setpriv``), which may not take SCHED_FIFO.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import tomllib
+from pathlib import Path
+
+import pytest
+
+from autopilot.config import FlyConfig, config_from_mapping
+from autopilot.deployment import FAIL, OK, WARN, check_files, realtime_check
+from autopilot.scheduler import RealtimeRequest, probe_realtime
+
+
+def _unit_entries(repo_root) -> dict[str, list[str]]:
+    entries: dict[str, list[str]] = {}
+    for line in (repo_root / "autopilot/deploy/hil-autopilot.service").read_text(encoding="utf-8").splitlines():
+        if "=" in line and not line.startswith(("#", "[")):
+            key, _, value = line.partition("=")
+            entries.setdefault(key.strip(), []).append(value.strip())
+    return entries
+
+
+def test_the_shipped_unit_permits_what_the_shipped_config_asks(repo_root) -> None:
+    unit = _unit_entries(repo_root)
+    config = config_from_mapping(
+        tomllib.loads((repo_root / "autopilot/deploy/companion.toml").read_text(encoding="utf-8")), source="companion.toml"
+    )
+    assert config.sched_policy == "fifo" and not config.lockstep
+    assert int(unit["LimitRTPRIO"][0]) >= config.sched_priority
+    if config.lock_memory:
+        assert unit["LimitMEMLOCK"] == ["infinity"]
+    # The loop raises its own thread only; a unit-wide policy would make the log writer FIFO too.
+    assert "CPUSchedulingPolicy" not in unit
+    assert unit.get("RestrictRealtime", ["no"]) == ["no"]
+
+
+def test_check_reports_the_loop_threads_settings(tmp_path) -> None:
+    config = FlyConfig(connect="/dev/ttyAMA0:921600")
+    check = realtime_check(config)
+    assert check.name == "realtime" and check.status in (OK, WARN)
+    expected = probe_realtime(RealtimeRequest()).messages()[0][1]
+    assert check.detail.startswith(expected)
+    assert check.detail.endswith("(as this process runs)")
+    checks, _ = check_files(config)
+    assert [c.name for c in checks].count("realtime") == 1
+
+
+def test_check_of_lockstep_takes_nothing() -> None:
+    check = realtime_check(FlyConfig(lockstep=True, sched_policy="fifo", cpu_affinity=(10_000,)))
+    assert (check.status, check.name) == (OK, "realtime") and "lockstep" in check.detail
+
+
+def test_check_fails_a_cpu_the_process_may_not_use() -> None:
+    missing = max(os.sched_getaffinity(0)) + 1000
+    check = realtime_check(FlyConfig(cpu_affinity=(missing,)))
+    assert check.status == FAIL and "cpu_affinity" in check.detail and str(missing) in check.detail
+
+
+@pytest.mark.skipif(sys.platform != "linux", reason="the real-time settings are Linux calls")
+def test_check_fails_fifo_that_this_user_may_not_take(repo_root) -> None:
+    # In a folder of its own under the system temp folder: pytest's are private to root.
+    folder = Path(tempfile.mkdtemp(prefix="deploy-sched-"))
+    try:
+        _check_as_unprivileged(repo_root, folder)
+    finally:
+        shutil.rmtree(folder)
+
+
+def _check_as_unprivileged(repo_root: Path, folder: Path) -> None:
+    os.chmod(folder, 0o755)
+    config = folder / "fifo.toml"
+    config.write_text('connect = "/dev/ttyAMA0:921600"\nsched_policy = "fifo"\n', encoding="utf-8")
+    os.chmod(config, 0o644)
+    prefix: list[str] = []
+    if os.geteuid() == 0:
+        setpriv = shutil.which("setpriv")
+        if setpriv is None:
+            pytest.skip("root without setpriv: cannot check as a user without the privileges")
+        prefix = [setpriv, "--reuid=65534", "--regid=65534", "--clear-groups"]
+    env = dict(os.environ, PYTHONPATH=str(repo_root), XDG_CONFIG_HOME=str(folder / "xdg"))
+    done = subprocess.run(
+        [*prefix, sys.executable, "-m", "autopilot", "check", "--config", str(config), "--no-link"],
+        capture_output=True, text=True, env=env, timeout=120, cwd="/",
+    )
+    lines = {line.split()[1]: line for line in done.stdout.splitlines() if line.startswith("  ")}
+    assert "realtime" in lines, done.stdout + done.stderr
+    if lines["realtime"].split()[0] == OK:
+        pytest.skip("this user may take SCHED_FIFO (RLIMIT_RTPRIO or CAP_SYS_NICE): no refusal to check")
+    assert done.returncode == 1, done.stdout + done.stderr
+    assert lines["realtime"].split()[0] == FAIL
+    assert 'sched_policy = "fifo": SCHED_FIFO 50 not permitted' in lines["realtime"]
+    assert "LimitRTPRIO=50" in lines["realtime"]
