@@ -72,7 +72,7 @@ class ControlInputs:
             self.rejected["wrong_sysid"] += 1
             return False
         controls = msg.controls
-        if not all(math.isfinite(c) for c in controls):
+        if not all(map(math.isfinite, controls)):
             self.rejected["non_finite"] += 1
             return False
         self._elevator.hil = self._elevator_from_norm(controls[ELEVATOR_INDEX])

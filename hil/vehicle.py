@@ -55,6 +55,9 @@ GRAVITY_M_S2 = 9.80665
 _NO_SENSOR = SensorSettings(noise_std=0.0, bias=0.0, delay_s=0.0)
 
 
+#: Step counts up to this get a contiguous copy of their block of the lifted matrix.
+_CACHED_COUNTS = 16
+
 class VehicleState(NamedTuple):
     """Everything telemetry needs at one physics instant (engineering units).
 
@@ -209,6 +212,9 @@ class Vehicle:
         self._rows = rows
         self._chunk = chunk_steps
         self._lifted = lifted
+        #: contiguous copies of the leading blocks of ``lifted`` for short runs (up to
+        #: ``_CACHED_COUNTS`` steps, about 1 MB in all), by step count
+        self._lifted_by_count: dict[int, np.ndarray] = {chunk_steps: lifted}
         self._c_out = c_out
         self._dist_slice = slice(n + ng, nz)
         self._z = np.zeros(nz)
@@ -275,7 +281,11 @@ class Vehicle:
         if self._turbulence is not None:
             inputs[:, m:] = self._turbulence.draw(count)
         rows = self._rows
-        lifted = self._lifted if count == self._chunk else self._lifted[: rows * count, : nz + nv * count]
+        lifted = self._lifted_by_count.get(count)
+        if lifted is None:
+            lifted = self._lifted[: rows * count, : nz + nv * count]
+            if count <= _CACHED_COUNTS:
+                lifted = self._lifted_by_count[count] = np.ascontiguousarray(lifted)
         result = (lifted @ stacked).reshape(count, rows)
         self._z = result[-1, :nz].copy()
         outs = result[:, nz:]
