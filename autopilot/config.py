@@ -43,6 +43,7 @@ Real-time keys (README, "The loop"; :mod:`autopilot.scheduler`)::
     cpu_affinity = [3]                  # the CPUs the loop thread runs on (default: any)
     spin_adaptive = true                # learn the spin margin (spin_us until then)
     spin_max_us = 300.0                 # the learned margin's cap (and at most a fifth of the period)
+    cpu_dma_latency_us = 0              # hold the machine's CPU idle wake-up latency (root; default: leave it)
 """
 
 from __future__ import annotations
@@ -54,7 +55,7 @@ from dataclasses import dataclass, field, fields, replace
 from typing import Any
 
 from autopilot.errors import ConfigError
-from autopilot.scheduler import SCHED_POLICIES
+from autopilot.scheduler import CPU_DMA_LATENCY_MAX_US, SCHED_POLICIES
 
 OUTPUTS = ("hil", "rc-override")
 MEASUREMENTS = ("vfr_hud_attitude", "hil_state")
@@ -199,7 +200,9 @@ class FlyConfig:
     when not, ``fifo`` refuses to fly without it, ``other`` never takes it;
     ``sched_fifo = true`` (``--sched-fifo``) takes it for the whole process
     before the flight and implies ``fifo``. ``lock_memory``: ``mlockall``
-    when permitted. ``cpu_affinity``: the loop thread's CPUs. The spin
+    when permitted. ``cpu_affinity``: the loop thread's CPUs.
+    ``cpu_dma_latency_us``: while flying, no CPU idles in a state slower to
+    wake than this (machine-wide, costs power; off by default). The spin
     margin starts at ``spin_us`` and, with ``spin_adaptive``, follows the
     measured sleep overshoot (:class:`autopilot.scheduler.SpinMargin`), at
     most ``spin_max_us`` and a fifth of the period.
@@ -239,6 +242,7 @@ class FlyConfig:
     cpu_affinity: tuple[int, ...] | None = None
     spin_adaptive: bool = True
     spin_max_us: float = 300.0
+    cpu_dma_latency_us: int | None = None
     controller_sha256: str | None = None
     signing_key: str | None = None
     signing_link_id: int = 0
@@ -294,6 +298,8 @@ class FlyConfig:
             object.__setattr__(self, "cpu_affinity", tuple(cpus))
         _check_bool("spin_adaptive", self.spin_adaptive)
         _check_number("spin_max_us", self.spin_max_us, 0.0, 5000.0, open_lo=True)
+        if self.cpu_dma_latency_us is not None:
+            _check_int("cpu_dma_latency_us", self.cpu_dma_latency_us, 0, CPU_DMA_LATENCY_MAX_US)
         if self.controller_sha256 is not None and not (
             isinstance(self.controller_sha256, str)
             and len(self.controller_sha256) == 64

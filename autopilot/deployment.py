@@ -3,8 +3,9 @@
 :func:`check_files` validates a :class:`~autopilot.config.FlyConfig` and
 everything it names: the controller file (its content hash, and the hash
 pinned by ``controller_sha256`` when set), the scenario, the signing key,
-the link's exposure, that the bridge accepts the combination, and which
-real-time settings the loop thread would get (:func:`realtime_check`).
+the link's exposure, that the bridge accepts the combination, which
+real-time settings the loop thread would get (:func:`realtime_check`) and
+the kernel's preemption model.
 :func:`measure_link` listens on an open link and measures what the vehicle
 sends: its heartbeat and the rates of the telemetry the loop needs.
 
@@ -34,7 +35,7 @@ from autopilot.connection import link_exposure
 from autopilot.errors import AutopilotError, ConfigError
 from autopilot.link import check_url
 from autopilot.scenario import default_scenario_path, read_scenario_file
-from autopilot.scheduler import LEVEL_WARNING, probe_realtime, realtime_request
+from autopilot.scheduler import LEVEL_WARNING, preemption_note, probe_realtime, realtime_request
 from autopilot.signing import signing_config
 from design.controller_file import read_controller_file
 from design.errors import DesignError
@@ -128,6 +129,9 @@ def check_files(config: FlyConfig, *, passphrase: str | None = None) -> tuple[li
         except AutopilotError as exc:
             checks.append(Check(FAIL, "link", str(exc)))
     checks.append(realtime_check(config))
+    if not config.lockstep:
+        level, text = preemption_note()
+        checks.append(Check(WARN if level >= LEVEL_WARNING else OK, "kernel preemption", text))
     return checks, signing
 
 

@@ -39,7 +39,7 @@ from pymavlink.dialects.v20 import common as mavlink
 from autopilot.bridge import Bridge, TickOutput
 from autopilot.errors import LinkError
 from autopilot.recording import Recorder
-from autopilot.scheduler import enter_realtime, loop_deadlines, realtime_request
+from autopilot.scheduler import LEVEL_INFO, enter_realtime, loop_deadlines, realtime_request
 
 TOPIC_IN = "/mavlink/in"
 TOPIC_OUT = "/mavlink/out"
@@ -400,12 +400,16 @@ def _realtime_loop(
 ) -> None:
     cfg = io.bridge.config
     clock = io.clock
+
+    def note(level: int, message: str) -> None:
+        now = clock()
+        io.recorder.record("/events", now, _log_event(now, level, "realtime", message))
+        series.events.append((now, "realtime", level, message))
+
     realtime = enter_realtime(realtime_request(cfg))
     try:
         for level, message in realtime.messages():
-            now = clock()
-            io.recorder.record("/events", now, _log_event(now, level, "realtime", message))
-            series.events.append((now, "realtime", level, message))
+            note(level, message)
         deadlines = loop_deadlines(cfg, clock)
         deadlines.start(clock() + cfg.period_ns)
         duration_ns = round(duration_s * _NS_PER_S)
@@ -424,6 +428,8 @@ def _realtime_loop(
             state["flight_time_s"] = out.flight_time_s
             deadlines.advance()
             state["overruns"] = deadlines.overruns
+        if deadlines.margin is not None:
+            note(LEVEL_INFO, deadlines.margin.describe())
     finally:
         realtime.restore()
 

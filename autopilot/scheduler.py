@@ -24,7 +24,8 @@ Linux otherwise lets a sleep end up to 50 µs late to batch wake-ups), the
 ``SCHED_FIFO`` policy when permitted (a waking FIFO thread preempts every
 normal task at once; a normal one may wait for the running task's time
 slice), memory locked when permitted (``mlockall``, no page of the process
-paged out under memory pressure) and an optional CPU affinity. Only the
+paged out under memory pressure), an optional CPU affinity, and on request
+a bound on the CPUs' idle wake-up latency (``/dev/cpu_dma_latency``). Only the
 calling thread's policy, slack and affinity change; other threads (a log
 writer) keep theirs.
 """
@@ -32,12 +33,15 @@ writer) keep theirs.
 from __future__ import annotations
 
 import ctypes
+import gzip
 import os
 import platform
 import resource
+import struct
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 from autopilot.errors import AutopilotError
@@ -57,6 +61,9 @@ _PR_SET_TIMERSLACK, _PR_GET_TIMERSLACK = 29, 30
 _MCL_CURRENT, _MCL_FUTURE, _MCL_ONFAULT = 1, 2, 4
 _GENERIC_MMAN_MACHINES = ("x86_64", "amd64", "i386", "i686", "aarch64", "arm64", "armv6l", "armv7l", "armv8l", "riscv64")
 _CAP_IPC_LOCK = 14
+_CPU_DMA_LATENCY = "/dev/cpu_dma_latency"
+#: The largest ``cpu_dma_latency_us`` (10 s: no bound in practice).
+CPU_DMA_LATENCY_MAX_US = 10_000_000
 
 
 class SpinMargin:
@@ -101,7 +108,7 @@ class SpinMargin:
 
     __slots__ = (
         "initial_ns", "min_ns", "max_ns", "quantile", "guard_ns", "window", "warmup", "update_every", "bin_ns",
-        "spin_ns", "seen", "_ring", "_counts", "_since_update",
+        "spin_ns", "quantile_ns", "seen", "_ring", "_counts", "_since_update",
     )
 
     def __init__(
@@ -132,6 +139,7 @@ class SpinMargin:
         self.quantile, self.guard_ns, self.bin_ns = float(quantile), int(guard_ns), int(bin_ns)
         self.window, self.warmup, self.update_every = int(window), int(warmup), int(update_every)
         self.spin_ns = min(max(self.initial_ns, self.min_ns), self.max_ns)
+        self.quantile_ns: int | None = None
         self.seen = 0
         self._ring = [0] * self.window
         self._counts = [0] * (self.max_ns // self.bin_ns + 1)
@@ -161,9 +169,20 @@ class SpinMargin:
             total += count
             if total >= needed:
                 break
-        upper_ns = (b + 1) * self.bin_ns
-        self.spin_ns = min(max(upper_ns + self.guard_ns, self.min_ns), self.max_ns)
+        self.quantile_ns = (b + 1) * self.bin_ns
+        self.spin_ns = min(max(self.quantile_ns + self.guard_ns, self.min_ns), self.max_ns)
         return self.spin_ns
+
+    def describe(self) -> str:
+        """One line for the run's events: the margin, and what it was learned from."""
+        if self.quantile_ns is None:
+            return f"spin margin {self.spin_ns / 1e3:.0f} µs (not learned: {self.seen} sleeps, {self.warmup} needed)"
+        beyond = " (beyond the cap)" if self.quantile_ns >= self.max_ns else ""
+        return (
+            f"spin margin {self.spin_ns / 1e3:.0f} µs learned from the last {min(self.seen, self.window)} of "
+            f"{self.seen} sleeps: their p{100 * self.quantile:g} overshoot {self.quantile_ns / 1e3:.0f} µs{beyond}, "
+            f"cap {self.max_ns / 1e3:.0f} µs"
+        )
 
 
 class DeadlineClock:
@@ -282,6 +301,10 @@ class RealtimeRequest:
     unlimited RLIMIT_MEMLOCK: a finite limit would make later allocations
     fail). ``cpus``: the CPUs to run on (``None``: leave the affinity).
     ``timer_slack_ns``: the thread's timer slack (``None``: leave it).
+    ``cpu_dma_latency_us``: while the loop runs, no CPU of the machine
+    enters an idle state slower than this to wake from (``0``: none, idle
+    CPUs poll), through ``/dev/cpu_dma_latency`` (root); ``None``: leave
+    idle alone. Machine-wide and costly in power, hence never by default.
     """
 
     sched_policy: str = "auto"
@@ -289,6 +312,7 @@ class RealtimeRequest:
     lock_memory: bool = True
     cpus: tuple[int, ...] | None = None
     timer_slack_ns: int | None = 1
+    cpu_dma_latency_us: int | None = None
 
     def __post_init__(self) -> None:
         if self.sched_policy not in SCHED_POLICIES:
@@ -299,6 +323,10 @@ class RealtimeRequest:
             raise AutopilotError(f"cpu_affinity: got {self.cpus!r}, allowed: a non-empty list of CPU numbers >= 0")
         if self.timer_slack_ns is not None and self.timer_slack_ns < 1:
             raise AutopilotError(f"timer slack: got {self.timer_slack_ns!r} ns, allowed: >= 1 ns")
+        if self.cpu_dma_latency_us is not None and not 0 <= self.cpu_dma_latency_us <= CPU_DMA_LATENCY_MAX_US:
+            raise AutopilotError(
+                f"cpu_dma_latency_us: got {self.cpu_dma_latency_us!r}, allowed: 0 to {CPU_DMA_LATENCY_MAX_US}"
+            )
 
 
 @dataclass
@@ -306,7 +334,8 @@ class RealtimeThread:
     """What :func:`enter_realtime` changed on the calling thread, and how to undo it.
 
     ``policy`` is what the thread runs under (``"SCHED_FIFO 50"``,
-    ``"SCHED_OTHER"``); ``notes`` say what was not applied and why.
+    ``"SCHED_OTHER"``); ``notes`` say what was not applied and why;
+    ``kernel_preemption`` is :func:`kernel_preemption`'s mode.
     """
 
     policy: str
@@ -314,6 +343,8 @@ class RealtimeThread:
     memory_locked: bool
     cpus: tuple[int, ...] | None
     notes: list[tuple[int, str]] = field(default_factory=list)
+    cpu_dma_latency_us: int | None = None
+    kernel_preemption: str = "unknown"
     _undo: list[Callable[[], None]] = field(default_factory=list, repr=False)
 
     def messages(self) -> list[tuple[int, str]]:
@@ -321,7 +352,9 @@ class RealtimeThread:
         slack = "default timer slack" if self.timer_slack_ns is None else f"timer slack {self.timer_slack_ns} ns"
         memory = "memory locked" if self.memory_locked else "memory not locked"
         cpus = "any CPU" if self.cpus is None else f"CPUs {list(self.cpus)}"
-        return [(LEVEL_INFO, f"real-time loop thread: {self.policy}, {slack}, {memory}, {cpus}")] + self.notes
+        idle = "" if self.cpu_dma_latency_us is None else f", CPU idle wake-up <= {self.cpu_dma_latency_us} µs"
+        line = f"real-time loop thread: {self.policy}, {slack}, {memory}, {cpus}{idle}; kernel preemption {self.kernel_preemption}"
+        return [(LEVEL_INFO, line)] + self.notes
 
     def restore(self) -> None:
         """Undo every change, last first (each undo is attempted; none raises)."""
@@ -449,6 +482,78 @@ def _take_fifo(request: RealtimeRequest, state: RealtimeThread) -> None:
     state._undo.append(back)
 
 
+def _hold_cpu_dma_latency(latency_us: int, state: RealtimeThread) -> None:
+    try:
+        fd = os.open(_CPU_DMA_LATENCY, os.O_WRONLY)
+    except OSError as exc:
+        state.notes.append((LEVEL_WARNING, f"cpu_dma_latency_us {latency_us} not applied: {_CPU_DMA_LATENCY}: {exc.strerror}"))
+        return
+    try:
+        os.write(fd, struct.pack("i", latency_us))
+    except OSError as exc:
+        os.close(fd)
+        state.notes.append((LEVEL_WARNING, f"cpu_dma_latency_us {latency_us} not applied: {exc.strerror}"))
+        return
+    state.cpu_dma_latency_us = latency_us
+    state._undo.append(lambda: os.close(fd))  # the kernel drops the request with the descriptor
+
+
+def kernel_preemption() -> tuple[str, str]:
+    """The kernel's preemption model (``none``, ``voluntary``, ``full``, ``lazy``, ``rt`` or ``unknown``) and how it was found.
+
+    Under ``none`` and ``voluntary`` a waking SCHED_FIFO thread still waits
+    for the kernel work another task is doing (a system call, a page fault,
+    freeing memory) to reach a scheduling point: milliseconds under load.
+    Read, in order, from ``/sys/kernel/realtime`` (PREEMPT_RT),
+    ``/sys/kernel/debug/sched/preempt`` (root, debugfs), the ``preempt=``
+    boot parameter, the kernel version string, and the build default in
+    ``/proc/config.gz``.
+    """
+    try:
+        if Path("/sys/kernel/realtime").read_text(encoding="ascii").strip() == "1":
+            return "rt", "PREEMPT_RT kernel (/sys/kernel/realtime)"
+    except OSError:
+        pass
+    try:
+        modes = Path("/sys/kernel/debug/sched/preempt").read_text(encoding="ascii").split()
+        current = next(m.strip("()") for m in modes if m.startswith("("))
+        return current, "/sys/kernel/debug/sched/preempt"
+    except (OSError, StopIteration):
+        pass
+    try:
+        for word in Path("/proc/cmdline").read_text(encoding="ascii").split():
+            if word.startswith("preempt="):
+                return word.partition("=")[2], "boot parameter " + word
+    except OSError:
+        pass
+    version = platform.version()
+    if "PREEMPT_RT" in version:
+        return "rt", "kernel version " + version
+    if "PREEMPT_DYNAMIC" not in version:
+        return ("full", "kernel version " + version) if "PREEMPT" in version else ("unknown", "kernel version " + version)
+    try:
+        with gzip.open("/proc/config.gz", "rt", encoding="ascii") as config:
+            for line in config:
+                for mode, option in (("none", "CONFIG_PREEMPT_NONE=y"), ("voluntary", "CONFIG_PREEMPT_VOLUNTARY=y"),
+                                     ("lazy", "CONFIG_PREEMPT_LAZY=y"), ("full", "CONFIG_PREEMPT=y")):
+                    if line.strip() == option:
+                        return mode, f"default of this PREEMPT_DYNAMIC kernel ({option}, /proc/config.gz)"
+    except OSError:
+        pass
+    return "unknown", "PREEMPT_DYNAMIC kernel, mode not readable (mount debugfs to see it)"
+
+
+def preemption_note() -> tuple[int, str]:
+    """``(level, text)``: the kernel's preemption model, a warning when wake-ups may wait for kernel work."""
+    mode, source = kernel_preemption()
+    if mode in ("none", "voluntary"):
+        return LEVEL_WARNING, (
+            f"kernel preemption {mode} ({source}): even a SCHED_FIFO wake-up waits for kernel work of other "
+            "tasks to reach a scheduling point (ms under load); boot with preempt=full or use a PREEMPT_RT kernel"
+        )
+    return LEVEL_INFO, f"kernel preemption {mode} ({source})"
+
+
 def _set_cpus(cpus: tuple[int, ...], state: RealtimeThread) -> None:
     allowed = os.sched_getaffinity(0)
     if not set(cpus) <= allowed:
@@ -472,6 +577,7 @@ def enter_realtime(request: RealtimeRequest) -> RealtimeThread:
             raise AutopilotError("sched_policy = \"fifo\": this platform has no sched_setscheduler")
         return RealtimeThread("platform default", None, False, None, [(LEVEL_INFO, "no real-time settings on this platform")])
     state = RealtimeThread(_policy_name(os.sched_getscheduler(0), os.sched_getparam(0).sched_priority), None, False, None)
+    state.kernel_preemption = kernel_preemption()[0]
     try:
         if request.timer_slack_ns is not None and platform.system() == "Linux":
             previous = get_timer_slack_ns()
@@ -483,6 +589,8 @@ def enter_realtime(request: RealtimeRequest) -> RealtimeThread:
             _set_cpus(request.cpus, state)
         if request.lock_memory:
             _lock_memory(state)
+        if request.cpu_dma_latency_us is not None:
+            _hold_cpu_dma_latency(request.cpu_dma_latency_us, state)
         if request.sched_policy != "other":
             _take_fifo(request, state)
     except BaseException:
@@ -501,7 +609,10 @@ def probe_realtime(request: RealtimeRequest) -> RealtimeThread:
 def realtime_request(config: Any) -> RealtimeRequest:
     """The :class:`RealtimeRequest` of a ``FlyConfig`` (``sched_fifo = true`` means ``fifo``)."""
     policy = "fifo" if config.sched_fifo else config.sched_policy
-    return RealtimeRequest(policy, config.sched_priority, config.lock_memory, config.cpu_affinity)
+    return RealtimeRequest(
+        policy, config.sched_priority, config.lock_memory, config.cpu_affinity,
+        cpu_dma_latency_us=config.cpu_dma_latency_us,
+    )
 
 
 def loop_deadlines(config: Any, clock: Callable[[], int] = time.monotonic_ns) -> DeadlineClock:

@@ -38,6 +38,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import re
 import sys
 import tempfile
 import time
@@ -92,28 +93,58 @@ def _policy_name(policy: int, priority: int) -> str:
     return f"FIFO {priority}" if policy == os.SCHED_FIFO else "OTHER" if policy == os.SCHED_OTHER else str(policy)
 
 
+def _steal_and_total_jiffies() -> tuple[int, int]:
+    """The machine's CPU time stolen by the hypervisor, and all CPU time, from /proc/stat (0, 0 elsewhere)."""
+    try:
+        with open("/proc/stat", encoding="ascii") as stat:
+            fields = [int(v) for v in stat.readline().split()[1:]]
+    except OSError:
+        return 0, 0
+    return (fields[7] if len(fields) > 7 else 0), sum(fields[:8])
+
+
 class _TickCpu:
-    """``on_tick``: process CPU and monotonic time at the first and the latest tick, and the thread's policy."""
+    """``on_tick``: process CPU and monotonic time at the first and the latest tick, the thread's policy,
+    and the host's steal over the run."""
 
     def __init__(self) -> None:
         self.first: tuple[float, int] | None = None
         self.last: tuple[float, int] = (0.0, 0)
         self.policy = "?"
+        self.stat0 = (0, 0)
 
     def __call__(self, out) -> None:
         now = (time.process_time(), time.monotonic_ns())
         if self.first is None:
             self.first = now
             self.policy = _policy_name(os.sched_getscheduler(0), os.sched_getparam(0).sched_priority)
+            self.stat0 = _steal_and_total_jiffies()
         self.last = now
 
     def cpu_and_wall_s(self) -> tuple[float, float]:
         return self.last[0] - self.first[0], (self.last[1] - self.first[1]) / 1e9
 
+    def steal_pct(self) -> float:
+        steal, total = _steal_and_total_jiffies()
+        elapsed = total - self.stat0[1]
+        return 100.0 * (steal - self.stat0[0]) / elapsed if elapsed > 0 else float("nan")
 
-def run_this_loop(controller, rate_hz: float, duration_s: float, *, sched_policy: str = "auto") -> dict[str, float]:
+
+def _learned_spin_us(events) -> float:
+    for _, name, _, message in events:
+        found = re.match(r"spin margin (\d+) µs", message) if name == "realtime" else None
+        if found:
+            return float(found.group(1))
+    return float("nan")
+
+
+def run_this_loop(
+    controller, rate_hz: float, duration_s: float, *, sched_policy: str = "auto", cpu_dma_latency_us: int | None = None
+) -> dict[str, float]:
     scenario = parse_scenario_toml(HOLD, source="hold")
-    config = FlyConfig(rate_hz=rate_hz, heartbeat_wait_s=30.0, sched_policy=sched_policy)
+    config = FlyConfig(
+        rate_hz=rate_hz, heartbeat_wait_s=30.0, sched_policy=sched_policy, cpu_dma_latency_us=cpu_dma_latency_us
+    )
     tick_cpu = _TickCpu()
     with run_simulator_process(_sim(rate_hz, lockstep=False)) as sim:
         bridge = Bridge(controller, scenario, config)
@@ -127,8 +158,10 @@ def run_this_loop(controller, rate_hz: float, duration_s: float, *, sched_policy
         np.asarray(s.telemetry_to_command_us),
     )
     row["policy"] = tick_cpu.policy
-    row["config"] = f"sched_policy={sched_policy}"
-    row["settings"] = "; ".join(e[3] for e in s.events if e[1] == "realtime")
+    row["config"] = f"sched_policy={sched_policy}" + ("" if cpu_dma_latency_us is None else f",dma={cpu_dma_latency_us}")
+    row["settings"] = "; ".join(e[3] for e in s.events if e[1] == "realtime" and not e[3].startswith("spin margin"))
+    row["spin_us"] = _learned_spin_us(s.events)
+    row["steal_pct"] = tick_cpu.steal_pct()
     return row
 
 
@@ -162,12 +195,15 @@ def run_naive_loop(controller, rate_hz: float, duration_s: float) -> dict[str, f
                 tick_cpu(out)
                 k += 1
             cpu_s, wall_s = tick_cpu.cpu_and_wall_s()
+            steal_pct = tick_cpu.steal_pct()
             io.send(bridge.stop(time.monotonic_ns(), "benchmark end"))
     row = _row(
         "naive sleep", rate_hz, np.array(lateness), np.array(ticks, dtype=np.int64), 0, cpu_s, wall_s, np.array(t2c)
     )
     row["policy"] = tick_cpu.policy
     row["config"] = "time.sleep"
+    row["spin_us"] = float("nan")
+    row["steal_pct"] = steal_pct
     return row
 
 
@@ -235,13 +271,19 @@ def main() -> int:
         "--sched-fifo", action="store_true",
         help="the default rows with sched_policy = fifo (refused without the permission) instead of auto",
     )
+    parser.add_argument(
+        "--cpu-dma-latency", type=int, default=None, metavar="US",
+        help="the default rows with cpu_dma_latency_us = US (root; machine-wide while they run; off)",
+    )
     args = parser.parse_args()
     duration_s = 5.0 if args.quick else 30.0
     controllers = {rate: _controller(rate) for rate in RATES_HZ}
     default_policy = "fifo" if args.sched_fifo else "auto"
     rows = []
     for rate in RATES_HZ:
-        rows.append(run_this_loop(controllers[rate][0], rate, duration_s, sched_policy=default_policy))
+        rows.append(run_this_loop(
+            controllers[rate][0], rate, duration_s, sched_policy=default_policy, cpu_dma_latency_us=args.cpu_dma_latency
+        ))
         rows.append(run_this_loop(controllers[rate][0], rate, duration_s, sched_policy="other"))
         rows.append(run_naive_loop(controllers[rate][0], rate, duration_s))
         print(f"  done {rate:g} Hz", file=sys.stderr)
@@ -252,7 +294,7 @@ def main() -> int:
           f"(policy: what the loop thread ran under):\n")
     head = (f"{'loop':<12} {'config':<19} {'policy':<8} {'Hz':>5} {'ticks':>6} {'late p50':>9} {'p99':>8} {'p99.9':>8} "
             f"{'max':>8} {'achieved Hz':>12} {'err %':>8} {'overruns':>8} {'cpu/tick':>9} {'cpu %':>6} "
-            f"{'t2c p50':>8} {'t2c p99':>8}")
+            f"{'t2c p50':>8} {'t2c p99':>8} {'spin':>5} {'steal %':>7}")
     print(head)
     print("-" * len(head))
     for r in rows:
@@ -260,10 +302,12 @@ def main() -> int:
             f"{r['loop']:<12} {r['config']:<19} {r['policy']:<8} {r['rate_hz']:>5.0f} {r['ticks']:>6} "
             f"{r['late_p50_us']:>9.1f} {r['late_p99_us']:>8.1f} {r['late_p999_us']:>8.1f} {r['late_max_us']:>8.0f} "
             f"{r['achieved_hz']:>12.4f} {r['rate_error_pct']:>8.4f} {r['overruns']:>8} {r['cpu_per_tick_us']:>9.1f} "
-            f"{r['cpu_pct']:>6.2f} {r['t2c_p50_us']:>8.0f} {r['t2c_p99_us']:>8.0f}"
+            f"{r['cpu_pct']:>6.2f} {r['t2c_p50_us']:>8.0f} {r['t2c_p99_us']:>8.0f} {r['spin_us']:>5.0f} {r['steal_pct']:>7.2f}"
         )
     print("(µs; lateness of this loop is wake minus the absolute deadline, of the naive loop wake minus the "
-          "instant it asked for; t2c includes the wait for the next tick; cpu from the first tick to the last)")
+          "instant it asked for; t2c includes the wait for the next tick; cpu from the first tick to the last;\n"
+          " spin: the spin margin learned by the end; steal %: CPU time the hypervisor took from this machine's "
+          "CPUs during the run, /proc/stat)")
     for config in dict.fromkeys(r["config"] for r in rows if r["loop"] == "this loop"):
         settings = dict.fromkeys(r["settings"] for r in rows if r["config"] == config)
         print(f"  {config}: " + " | ".join(f"{r['rate_hz']:g} Hz {r['settings']}" for r in rows if r["config"] == config)

@@ -27,7 +27,7 @@ SCENARIO = parse_scenario_toml("name = 'hold'\nduration_s = 0.6\n", source="hold
 def test_real_time_keys_from_a_file_round_trip() -> None:
     text = (
         'sched_policy = "fifo"\nsched_priority = 40\nlock_memory = false\ncpu_affinity = [1, 0]\n'
-        "spin_adaptive = false\nspin_us = 350.0\nspin_max_us = 800.0\n"
+        "spin_adaptive = false\nspin_us = 350.0\nspin_max_us = 800.0\ncpu_dma_latency_us = 0\n"
     )
     config = parse_config_toml(text, source="rt.toml")
     assert (config.sched_policy, config.sched_priority, config.lock_memory) == ("fifo", 40, False)
@@ -35,11 +35,13 @@ def test_real_time_keys_from_a_file_round_trip() -> None:
     assert parse_config_toml(config.to_toml(), source="again") == config
     request = realtime_request(config)
     assert (request.sched_policy, request.sched_priority, request.lock_memory, request.cpus) == ("fifo", 40, False, (1, 0))
+    assert config.cpu_dma_latency_us == 0 == request.cpu_dma_latency_us
 
 
 def test_defaults_take_what_is_permitted_and_learn_the_spin() -> None:
     config = FlyConfig()
     assert (config.sched_policy, config.lock_memory, config.cpu_affinity, config.spin_adaptive) == ("auto", True, None, True)
+    assert config.cpu_dma_latency_us is None  # machine-wide: only when asked
     assert realtime_request(config).sched_policy == "auto"
     assert realtime_request(FlyConfig(sched_fifo=True)).sched_policy == "fifo"
 
@@ -58,6 +60,8 @@ def test_defaults_take_what_is_permitted_and_learn_the_spin() -> None:
         ("spin_adaptive = 1", "config spin_adaptive"),
         ("spin_max_us = 0.0", "config spin_max_us"),
         ("spin_max_us = 6000.0", "config spin_max_us"),
+        ("cpu_dma_latency_us = -1", "config cpu_dma_latency_us"),
+        ("cpu_dma_latency_us = 1.5", "config cpu_dma_latency_us"),
     ],
 )
 def test_bad_real_time_keys_are_refused(text: str, match: str) -> None:
@@ -97,6 +101,8 @@ def test_a_flight_says_what_it_ran_under_and_leaves_the_thread_as_found(
     assert events and events[0]["message"].startswith("real-time loop thread: SCHED_OTHER, timer slack 1 ns")
     assert f"CPUs [{cpu}]" in events[0]["message"]
     assert [e[3] for e in result.series.events if e[1] == "realtime"] == [e["message"] for e in events]
+    # The last one says what spin margin the flight learned (too short a flight: not learned yet).
+    assert events[-1]["message"].startswith("spin margin ")
 
 
 @pytest.mark.skipif(sys.platform != "linux", reason="the real-time settings are Linux calls")

@@ -160,3 +160,18 @@ def test_loop_deadlines_caps_the_margin_by_spin_max_us_and_a_share_of_the_period
     assert clock.spin_ns == min(round(config.spin_us * 1000), clock.margin.max_ns)
     fixed = loop_deadlines(FlyConfig(rate_hz=rate_hz, spin_adaptive=False, spin_us=250.0))
     assert fixed.margin is None and fixed.spin_ns == 250_000
+
+
+def test_margin_describes_what_it_learned_from() -> None:
+    margin = _margin(warmup=10, update_every=1, max_ns=300_000)
+    assert "not learned: 0 sleeps, 10 needed" in margin.describe()
+    for _ in range(20):
+        margin.observe(61_000)
+    margin.update()
+    text = margin.describe()
+    assert text.startswith(f"spin margin {margin.spin_ns / 1e3:.0f} µs learned from the last 20 of 20 sleeps")
+    assert "p99.5 overshoot 65 µs" in text and "cap 300 µs" in text and "beyond" not in text
+    for _ in range(2048):
+        margin.observe(900_000)
+    margin.update()
+    assert margin.spin_ns == 300_000 and "(beyond the cap)" in margin.describe()

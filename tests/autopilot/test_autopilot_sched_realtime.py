@@ -11,9 +11,12 @@ limit, nor CAP_IPC_LOCK.
 
 from __future__ import annotations
 
+import gzip
 import json
 import os
+import platform
 import shutil
+import struct
 import subprocess
 import sys
 import threading
@@ -27,7 +30,9 @@ from autopilot.scheduler import (
     RealtimeRequest,
     enter_realtime,
     get_timer_slack_ns,
+    kernel_preemption,
     memory_lock_permitted,
+    preemption_note,
     probe_realtime,
 )
 
@@ -185,7 +190,8 @@ def test_a_cpu_the_process_may_not_use_is_refused_and_nothing_is_left_changed() 
 
 @pytest.mark.parametrize(
     "field, value",
-    [("sched_policy", "rt"), ("sched_priority", 0), ("sched_priority", 100), ("cpus", ()), ("cpus", (-1,)), ("timer_slack_ns", 0)],
+    [("sched_policy", "rt"), ("sched_priority", 0), ("sched_priority", 100), ("cpus", ()), ("cpus", (-1,)), ("timer_slack_ns", 0),
+     ("cpu_dma_latency_us", -1)],
 )
 def test_bad_requests_are_refused(field, value) -> None:
     with pytest.raises(AutopilotError, match=field.replace("cpus", "cpu_affinity").replace("timer_slack_ns", "timer slack")):
@@ -250,3 +256,65 @@ def test_probe_leaves_the_thread_as_it_found_it() -> None:
     before, after, state = _in_thread(body)
     assert after == before
     assert state.messages()[0][1].startswith("real-time loop thread: ")
+
+
+def _cpu_dma_latency_us() -> int:
+    with open("/dev/cpu_dma_latency", "rb") as device:
+        return struct.unpack("i", device.read(4))[0]
+
+
+@linux_only
+def test_cpu_dma_latency_is_held_while_inside_and_released_after() -> None:
+    if not os.access("/dev/cpu_dma_latency", os.R_OK | os.W_OK):
+        pytest.skip("/dev/cpu_dma_latency is not writable here (root only)")
+    before = _cpu_dma_latency_us()
+    state = enter_realtime(RealtimeRequest(sched_policy="other", lock_memory=False, cpu_dma_latency_us=7))
+    try:
+        held = _cpu_dma_latency_us()
+    finally:
+        state.restore()
+    assert held <= 7 < before  # the machine's bound is the lowest request (another process may ask lower)
+    assert state.cpu_dma_latency_us == 7 and "CPU idle wake-up <= 7 µs" in state.messages()[0][1]
+    assert _cpu_dma_latency_us() == before
+
+
+def test_cpu_dma_latency_refused_is_a_warning() -> None:
+    out = _unprivileged(
+        "import json\nfrom autopilot.scheduler import RealtimeRequest, enter_realtime\n"
+        "s = enter_realtime(RealtimeRequest(sched_policy='other', lock_memory=False, cpu_dma_latency_us=0))\n"
+        "print(json.dumps({'held': s.cpu_dma_latency_us, 'notes': s.notes}))\n"
+    )
+    if out["held"] is not None:
+        pytest.skip("this user may write /dev/cpu_dma_latency")
+    assert [level for level, _ in out["notes"]] == [LEVEL_WARNING]
+    assert "cpu_dma_latency_us 0 not applied" in out["notes"][0][1]
+
+
+@linux_only
+def test_kernel_preemption_is_read_from_the_kernel() -> None:
+    mode, source = kernel_preemption()
+    assert mode in ("none", "voluntary", "full", "lazy", "rt", "unknown") and source
+    sources = (Path("/sys/kernel/realtime"), Path("/sys/kernel/debug/sched/preempt"))
+    cmdline = Path("/proc/cmdline").read_text().split()
+    if any(p.exists() for p in sources) or any(w.startswith("preempt=") for w in cmdline):
+        return
+    if "PREEMPT_DYNAMIC" in platform.version() and Path("/proc/config.gz").exists():
+        # Independent reading of the build default.
+        with gzip.open("/proc/config.gz", "rt") as config:
+            options = {line.strip() for line in config}
+        expected = next(
+            m for m, o in (("none", "CONFIG_PREEMPT_NONE=y"), ("voluntary", "CONFIG_PREEMPT_VOLUNTARY=y"),
+                           ("lazy", "CONFIG_PREEMPT_LAZY=y"), ("full", "CONFIG_PREEMPT=y")) if o in options
+        )
+        assert mode == expected and "/proc/config.gz" in source
+
+
+@pytest.mark.parametrize("mode, warned", [("none", True), ("voluntary", True), ("full", False), ("rt", False), ("unknown", False)])
+def test_preemption_note_warns_when_kernel_work_is_not_preempted(monkeypatch, mode, warned) -> None:
+    import autopilot.scheduler as scheduler
+
+    monkeypatch.setattr(scheduler, "kernel_preemption", lambda: (mode, "test"))
+    level, text = preemption_note()
+    assert (level >= LEVEL_WARNING) == warned
+    assert text.startswith(f"kernel preemption {mode} (test)")
+    assert ("preempt=full" in text) == warned

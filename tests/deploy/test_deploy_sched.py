@@ -19,7 +19,7 @@ import pytest
 
 from autopilot.config import FlyConfig, config_from_mapping
 from autopilot.deployment import FAIL, OK, WARN, check_files, realtime_check
-from autopilot.scheduler import RealtimeRequest, probe_realtime
+from autopilot.scheduler import RealtimeRequest, kernel_preemption, probe_realtime
 
 
 def _unit_entries(repo_root) -> dict[str, list[str]]:
@@ -54,6 +54,16 @@ def test_check_reports_the_loop_threads_settings(tmp_path) -> None:
     assert check.detail.endswith("(as this process runs)")
     checks, _ = check_files(config)
     assert [c.name for c in checks].count("realtime") == 1
+
+
+def test_check_names_the_kernels_preemption_model() -> None:
+    checks, _ = check_files(FlyConfig(connect="/dev/ttyAMA0:921600"))
+    line = next(c for c in checks if c.name == "kernel preemption")
+    mode = kernel_preemption()[0]
+    assert line.detail.startswith(f"kernel preemption {mode} (")
+    assert line.status == (WARN if mode in ("none", "voluntary") else OK)
+    lockstep, _ = check_files(FlyConfig(connect="/dev/ttyAMA0:921600", lockstep=True))
+    assert "kernel preemption" not in [c.name for c in lockstep]
 
 
 def test_check_of_lockstep_takes_nothing() -> None:
