@@ -20,8 +20,17 @@
    recorded through the real recorder, scaled to one hour.
 4. ``analyze`` on a one-hour 100 Hz run: the hour is synthesized directly as
    MCAP chunks (same channels, schemas and field names as the recorder
-   writes, zstd), then ``open_run`` + ``analyze_run`` (including the design
-   prediction) are timed.
+   writes, zstd, chunk CRCs; the controller, a one-hour scenario with an
+   impulse disturbance at 60 s and a config with ``sim_disturbances`` on
+   attached, so the prediction includes the disturbance as for a flown
+   demo), then ``autopilot analyze --json`` is timed as a subprocess (wall,
+   interpreter start-up and imports included: what the user waits for) and
+   ``open_run`` + ``analyze_run`` in this process (imports warm); medians
+   over ``--repeat`` runs. ``--quick`` synthesizes 6 minutes and scales both
+   by 10, start-up included (pessimistic); ``--only analyze`` without
+   ``--quick`` measures the real hour.
+
+    PYTHONPATH=. python benchmarks/bench_logs.py --only analyze [--repeat 5]
 """
 
 from __future__ import annotations
@@ -149,25 +158,44 @@ def bench_file_size(seconds: float) -> dict[str, float]:
 _MSG = struct.Struct("<BQHIQQ")
 
 
+#: When the synthesized run's impulse disturbance is sent (flight time), as the demo scenario's.
+DISTURBANCE_AT_S = 60.0
+
+
+def _scenario_text(seconds: float) -> str:
+    """A scenario as long as the synthesized run, with the demo's impulse disturbance (its steps are in the data)."""
+    return (
+        f'name = "bench"\nduration_s = {seconds!r}\n\n[[airspeed_m_s]]\nkind = "step"\nat_s = 30.0\ndelta = 4.0\n\n'
+        f"[[disturbance]]\nat_s = {DISTURBANCE_AT_S!r}\ne0 = [0.0025, 0.01]\n"
+    )
+
+
 def synthesize_hour(path: Path, *, rate_hz: float = 100.0, seconds: float = 3600.0) -> int:
     """Write ``seconds`` of a 100 Hz run as MCAP chunks directly (one chunk per second); returns messages."""
+    import zlib
+
     import zstandard
     from mcap.data_stream import RecordBuilder
-    from mcap.records import Channel, Chunk, DataEnd, Footer, Header, MessageIndex, Metadata, Schema
+    from mcap.records import Attachment, Channel, Chunk, DataEnd, Footer, Header, MessageIndex, Metadata, Schema
 
+    from autopilot.config import config_from_mapping
     from design.aircraft_file import read_aircraft_file
     from design.controller_file import controller_document
     from design.pipeline import design_controller
 
     document = controller_document(design_controller(read_aircraft_file(ROOT / "design" / "aircraft" / "paper.toml"), rate_hz=rate_hz))
+    config = config_from_mapping({"rate_hz": rate_hz, "lockstep": True, "sim_disturbances": True})
     wall0, mono0 = 1_797_000_000_000_000_000, 1_000_000_000
     ids = {c.topic: n + 1 for n, c in enumerate(ch.ALL_CHANNELS)}
     out = RecordBuilder()
     Header(profile="", library="bench_logs").write(out)
     Metadata(name=ch.METADATA_RUN, metadata={"run_clock_wall_ns": str(wall0), "run_clock_mono_ns": str(mono0), "aircraft": "paper"}).write(out)
-    from mcap.records import Attachment
-
-    Attachment(create_time=wall0, log_time=wall0, name=ch.ATTACHMENT_CONTROLLER, media_type="application/json", data=json.dumps(document).encode()).write(out)
+    for name, media_type, data in (
+        (ch.ATTACHMENT_CONTROLLER, "application/json", json.dumps(document).encode()),
+        (ch.ATTACHMENT_SCENARIO, "application/toml", _scenario_text(seconds).encode()),
+        (ch.ATTACHMENT_CONFIG, "application/toml", config.to_toml().encode()),
+    ):
+        Attachment(create_time=wall0, log_time=wall0, name=name, media_type=media_type, data=data).write(out)
     for n, c in enumerate(ch.ALL_CHANNELS):
         if c.schema is not None:
             Schema(id=n + 1, name=c.schema_name, encoding="jsonschema", data=json.dumps(c.schema).encode()).write(out)
@@ -179,6 +207,7 @@ def synthesize_hour(path: Path, *, rate_hz: float = 100.0, seconds: float = 3600
     n_ticks = int(seconds * rate_hz)
     noise = rng.normal(0.0, 1.0, size=(n_ticks, 4)).tolist()  # Python floats: %r gives plain JSON numbers
     raw_in, raw_out = bytes(range(40)), bytes(range(50))
+    disturbance_tick = round(DISTURBANCE_AT_S * rate_hz)
     messages = 0
     with open(path, "wb") as f:
         f.write(b"\x89MCAP0\r\n")
@@ -209,6 +238,11 @@ def synthesize_hour(path: Path, *, rate_hz: float = 100.0, seconds: float = 3600
                     (ids[ch.MAVLINK_OUT.topic], raw_out),
                     (ids[ch.LOOP_TIMING.topic], b'{%s,"deadline_mono_ns":%d,"wake_mono_ns":%d,"lateness_us":%r,"compute_us":%r,"telemetry_to_command_us":%r,"overruns":0}' % (tick, t_ns, t_ns, 30.0 + abs(noise[k][0]) * 10, 120.0 + abs(noise[k][1]) * 10, 300.0 + abs(noise[k][2]) * 10)),
                 )
+                if k in (0, disturbance_tick):
+                    name, text = ("engage", "engaged") if k == 0 else ("disturbance", "impulse e0 = [0.0025, 0.01]")
+                    payloads += (
+                        (ids[ch.EVENTS.topic], b'{"timestamp":{"sec":%d,"nsec":%d},"level":2,"message":"%s","name":"%s","file":"autopilot/runner.py","line":0}' % (t_ns // 1_000_000_000, t_ns % 1_000_000_000, text.encode(), name.encode())),
+                    )
                 for cid, data in payloads:
                     head = _MSG.pack(0x05, 22 + len(data), cid, 0, log, log)
                     index.setdefault(cid, []).append((log, pos))
@@ -218,7 +252,7 @@ def synthesize_hour(path: Path, *, rate_hz: float = 100.0, seconds: float = 3600
                     messages += 1
             raw = b"".join(parts)
             start, end = wall0 + (mono0 + 100_000_000 + c0 * period_ns - mono0), log
-            chunk = Chunk(compression="zstd", data=compressor.compress(raw), message_start_time=start, message_end_time=end, uncompressed_crc=0, uncompressed_size=len(raw))
+            chunk = Chunk(compression="zstd", data=compressor.compress(raw), message_start_time=start, message_end_time=end, uncompressed_crc=zlib.crc32(raw), uncompressed_size=len(raw))
             builder = RecordBuilder()
             chunk.write(builder)
             for cid, entries in index.items():
@@ -232,46 +266,82 @@ def synthesize_hour(path: Path, *, rate_hz: float = 100.0, seconds: float = 3600
     return messages
 
 
-def bench_analyze_hour(seconds: float) -> dict[str, float]:
+def bench_analyze_hour(seconds: float, *, repeat: int = 1) -> dict[str, float]:
+    """Medians over ``repeat`` runs of the CLI (subprocess wall) and of open_run + analyze_run in-process."""
     from logs.analyze_run import analyze_run
     from logs.reader import open_run
 
+    cli, in_process = [], []
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "hour.mcap"
         t0 = time.perf_counter()
         messages = synthesize_hour(path, seconds=seconds)
         synth_s = time.perf_counter() - t0
-        t0 = time.perf_counter()
-        done = subprocess.run(
-            [sys.executable, "-m", "autopilot", "analyze", "--json", str(path)],
-            capture_output=True, text=True, timeout=600, cwd=ROOT, env={**os.environ, "PYTHONPATH": str(ROOT)},
-        )
-        cli_s = time.perf_counter() - t0
-        if done.returncode != 0:
-            raise RuntimeError(f"autopilot analyze failed: {done.stderr}")
-        t0 = time.perf_counter()
-        run = open_run(path)
-        result, _, _ = analyze_run(run)
-        analyze_s = time.perf_counter() - t0
+        env = {**os.environ, "PYTHONPATH": str(ROOT), "XDG_CONFIG_HOME": os.environ.get("XDG_CONFIG_HOME", str(Path(tmp) / "config"))}
+        for _ in range(repeat):
+            t0 = time.perf_counter()
+            done = subprocess.run(
+                [sys.executable, "-m", "autopilot", "analyze", "--json", str(path)],
+                capture_output=True, text=True, timeout=600, cwd=ROOT, env=env,
+            )
+            cli.append(time.perf_counter() - t0)
+            if done.returncode != 0:
+                raise RuntimeError(f"autopilot analyze failed: {done.stderr}")
+            t0 = time.perf_counter()
+            run = open_run(path)
+            result, _, _ = analyze_run(run)
+            in_process.append(time.perf_counter() - t0)
         size = path.stat().st_size
     assert result["ticks"] == int(seconds * 100), result["ticks"]
-    return {"analyze_s": analyze_s, "cli_s": cli_s, "synth_s": synth_s, "messages": float(messages), "mib": size / 2**20, "steps": float(len(result["steps"]))}
+    assert "impulse disturbances" in result["prediction"], result["prediction"]
+    assert done.stdout.rstrip("\n") == json.dumps(result, indent=2), "CLI and in-process results differ"
+    return {
+        "analyze_s": float(np.median(in_process)), "analyze_min_s": min(in_process), "analyze_max_s": max(in_process),
+        "cli_s": float(np.median(cli)), "cli_min_s": min(cli), "cli_max_s": max(cli),
+        "synth_s": synth_s, "messages": float(messages), "mib": size / 2**20, "steps": float(len(result["steps"])),
+    }
 
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="shorter runs (the hour becomes 6 minutes, scaled)")
+    parser.add_argument("--only", choices=("all", "recording", "size", "analyze"), default="all", help="run one part only")
+    parser.add_argument("--repeat", type=int, default=1, metavar="N", help="analyze: runs to take the median of (default 1)")
     args = parser.parse_args()
     loop_s = 5.0 if args.quick else 20.0
     hour_s = 360.0 if args.quick else 3600.0
+    scale = 3600.0 / hour_s  # --quick: scaled from 6 minutes, start-up included (pessimistic)
 
-    rec = bench_recording(loop_s)
-    size = bench_file_size(20.0 if args.quick else 60.0)
-    hour = bench_analyze_hour(hour_s)
-    analyze_hour_s = hour["analyze_s"] * 3600.0 / hour_s  # --quick: scaled from 6 minutes
-    cli_hour_s = hour["cli_s"] * 3600.0 / hour_s  # --quick: scaled, start-up included (pessimistic)
+    rows: list[tuple[str, str, str, bool | None]] = []
+    if args.only in ("all", "recording"):
+        rows += _recording_rows(bench_recording(loop_s))
+    if args.only in ("all", "size"):
+        size = bench_file_size(20.0 if args.quick else 60.0)
+        rows.append(("file size per hour at 100 Hz", f"{size['mib_per_hour']:.0f} MiB", "", None))
+    if args.only in ("all", "analyze"):
+        hour = bench_analyze_hour(hour_s, repeat=max(1, args.repeat))
+        cli_hour_s, analyze_hour_s = hour["cli_s"] * scale, hour["analyze_s"] * scale
+        spread = f"{args.repeat} runs" if args.repeat > 1 else "1 run"
+        rows += [
+            (f"`autopilot analyze` on a one-hour 100 Hz run ({hour['messages'] * scale / 1e6:.1f} M messages, {hour['mib'] * scale:.0f} MiB), wall, median of {spread}", f"{cli_hour_s:.2f} s", f"< {GOAL_ANALYZE_HOUR_S:.0f} s", cli_hour_s < GOAL_ANALYZE_HOUR_S),
+            ("  wall min / max", f"{hour['cli_min_s'] * scale:.2f} / {hour['cli_max_s'] * scale:.2f} s", "", None),
+            ("  open_run + analyze_run in-process (imports warm), median", f"{analyze_hour_s:.2f} s", f"< {GOAL_ANALYZE_HOUR_S:.0f} s", analyze_hour_s < GOAL_ANALYZE_HOUR_S),
+            ("  in-process min / max", f"{hour['analyze_min_s'] * scale:.2f} / {hour['analyze_max_s'] * scale:.2f} s", "", None),
+            ("  (synthesizing that hour)", f"{hour['synth_s'] * scale:.1f} s", "", None),
+        ]
+    width = max(len(r[0]) for r in rows)
+    print(f"{'measure':<{width}}  {'value':>22}  {'goal':>8}  ok")
+    for name, value, goal, ok in rows:
+        mark = "" if ok is None else ("yes" if ok else "MISS")
+        print(f"{name:<{width}}  {value:>22}  {goal:>8}  {mark}")
+    print(f"(load average {' '.join(f'{x:.2f}' for x in os.getloadavg())})")
+    if args.quick:
+        print("(--quick: the hour was 6 minutes, scaled linearly, interpreter start-up included x10)")
+    return 0
 
-    rows = [
+
+def _recording_rows(rec: dict[str, float]) -> list[tuple[str, str, str, bool | None]]:
+    return [
         ("recording cost per tick (11 records), median", f"{rec['record_p50_us']:.1f} us", f"< {GOAL_RECORD_US:.0f} us", rec["record_p50_us"] < GOAL_RECORD_US),
         ("recording cost per tick, p99", f"{rec['record_p99_us']:.1f} us", f"< {GOAL_RECORD_US:.0f} us", rec["record_p99_us"] < GOAL_RECORD_US),
         ("  share of tick budget at 100 Hz (p99)", f"{100 * rec['record_p99_us'] / 10_000:.2f} %", "", None),
@@ -284,19 +354,7 @@ def main() -> int:
         ("  max lateness+recording with / without recorder", f"{rec['with_max_ms']:.3f} / {rec['without_max_ms']:.3f} ms", "", None),
         ("  p99.9 lateness+recording with / without recorder", f"{rec['with_p999_ms']:.3f} / {rec['without_p999_ms']:.3f} ms", "", None),
         ("  records dropped in the paced run", f"{rec['dropped']:.0f}", "0", rec["dropped"] == 0),
-        ("file size per hour at 100 Hz", f"{size['mib_per_hour']:.0f} MiB", "", None),
-        (f"`autopilot analyze` on a one-hour 100 Hz run ({hour['messages'] * 3600.0 / hour_s / 1e6:.1f} M messages, {hour['mib'] * 3600.0 / hour_s:.0f} MiB), wall", f"{cli_hour_s:.2f} s", f"< {GOAL_ANALYZE_HOUR_S:.0f} s", cli_hour_s < GOAL_ANALYZE_HOUR_S),
-        ("  open_run + analyze_run in-process (imports warm)", f"{analyze_hour_s:.2f} s", f"< {GOAL_ANALYZE_HOUR_S:.0f} s", analyze_hour_s < GOAL_ANALYZE_HOUR_S),
-        ("  (synthesizing that hour)", f"{hour['synth_s'] * 3600.0 / hour_s:.1f} s", "", None),
     ]
-    width = max(len(r[0]) for r in rows)
-    print(f"{'measure':<{width}}  {'value':>22}  {'goal':>8}  ok")
-    for name, value, goal, ok in rows:
-        mark = "" if ok is None else ("yes" if ok else "NO")
-        print(f"{name:<{width}}  {value:>22}  {goal:>8}  {mark}")
-    if args.quick:
-        print("(--quick: the hour was 6 minutes, scaled linearly, interpreter start-up included x10)")
-    return 0
 
 
 if __name__ == "__main__":

@@ -10,25 +10,13 @@ to engineering units. It returns the ``(n, 2)`` array
 ``logs.analysis.analyze_arrays`` expects, or ``None`` with a reason when the
 run has no usable controller attachment.
 
-Speed: ``design.prediction.simulate_sampled_loop`` steps the loop tick by
-tick in Python (about 4 s for an hour at 100 Hz); here the same loop is
-written as one linear recurrence of the closed loop and summed with a
-parallel prefix scan in numpy (about 0.4 s for that hour):
-
-.. math::
-
-    s_k = \\begin{bmatrix} x_k \\\\ z_k \\end{bmatrix}, \\quad
-    s_{k+1} = M s_k + N r_k, \\quad y_k = H x_k,
-
-    M = \\begin{bmatrix} \\Phi - \\Gamma D H & \\Gamma C \\\\ -B H & A \\end{bmatrix}, \\quad
-    N = \\begin{bmatrix} \\Gamma D \\\\ B \\end{bmatrix}
-
-(from ``e_k = r_k - H x_k``, ``u_k = C z_k + D e_k``, ``z_{k+1} = A z_k + B e_k``,
-``x_{k+1} = Φ x_k + Γ u_k``, with ``(Φ, Γ) = design.discretize.zoh(F, G, dt_s)``).
-With ``s_0 = 0``, ``s_{k+1} = Σ_{i≤k} M^{k-i} N r_i``; pass ``j`` of the scan
-adds ``M^{2^j}`` times the partial sums ``2^j`` ticks earlier, so
-``ceil(log2 n)`` passes give every sum. ``tests/logs/test_logs_analysis.py``
-checks it against ``simulate_sampled_loop`` (agreement to rounding, ~1e-15).
+Speed: the loop is ``design.prediction.sampled_loop_outputs`` (a prefix scan
+in numpy, about 0.2 s for an hour at 100 Hz, where the tick-by-tick
+``simulate_sampled_loop`` takes about 4 s) and the scenario's impulse
+disturbances ``design.prediction.impulse_output_disturbance`` (a grid of
+matrix exponentials, milliseconds, where one ``expm`` per tick takes about
+25 s for an hour); both equal their tick-by-tick definitions to rounding
+(``tests/logs/test_logs_analysis.py``).
 """
 
 from __future__ import annotations
@@ -44,36 +32,6 @@ from logs.errors import LogFormatError
 from logs.reader import Run
 
 
-def sampled_loop_outputs(
-    controller: Any, setpoints_model: np.ndarray, *, output_disturbance_model: np.ndarray | None = None
-) -> np.ndarray:
-    """``y_k`` (model units, ``(n, m)``) of ``design.prediction``'s sampled loop for references ``r_k``.
-
-    ``output_disturbance_model`` ``w_k`` is added to the measured outputs
-    (``y_k = H x_k + w_k``), as in ``simulate_sampled_loop``: the loop sees
-    ``r_k - w_k`` in place of ``r_k``.
-    """
-    from design.discretize import zoh
-
-    H = np.asarray(controller.plant_H, dtype=float)
-    phi, gamma = zoh(np.asarray(controller.plant_F, dtype=float), np.asarray(controller.plant_G, dtype=float), controller.dt_s)
-    A, B, C, D = (np.asarray(m, dtype=float) for m in (controller.A, controller.B, controller.C, controller.D))
-    M = np.block([[phi - gamma @ D @ H, gamma @ C], [-B @ H, A]])
-    N = np.vstack([gamma @ D, B])
-    r = np.asarray(setpoints_model, dtype=float)
-    w = np.zeros_like(r) if output_disturbance_model is None else np.asarray(output_disturbance_model, dtype=float)
-    sums = (r - w) @ N.T
-    power = M
-    shift = 1
-    while shift < len(sums):
-        sums[shift:] += sums[:-shift] @ power.T
-        power = power @ power
-        shift *= 2
-    n_plant = H.shape[1]
-    x = np.vstack([np.zeros((1, n_plant)), sums[:-1, :n_plant]])
-    return x @ H.T + w
-
-
 def predicted_response(run: Run, setpoint: Mapping[str, np.ndarray]) -> tuple[np.ndarray | None, str]:
     """``(predicted outputs in engineering units or None, a note saying where they came from)``."""
     attachment = run.attachments.get(ATTACHMENT_CONTROLLER)
@@ -81,6 +39,7 @@ def predicted_response(run: Run, setpoint: Mapping[str, np.ndarray]) -> tuple[np
         return None, f"none: the run has no {ATTACHMENT_CONTROLLER} attachment"
     from design.controller_file import parse_controller_document
     from design.errors import DesignError
+    from design.prediction import sampled_loop_outputs
 
     try:
         controller = parse_controller_document(attachment.data.decode("utf-8"), source=f"{run.path}:{ATTACHMENT_CONTROLLER}")
@@ -102,8 +61,9 @@ def predicted_response(run: Run, setpoint: Mapping[str, np.ndarray]) -> tuple[np
 def _disturbances(run: Run, controller: Any, t_s: np.ndarray) -> tuple[np.ndarray | None, str]:
     """The scenario's impulse disturbances as the design's output disturbance, as ``autopilot fly`` predicts them.
 
-    ``autopilot.summary.disturbance_model``: ``w_i = L⁻¹[t_i/ψ_i] e0_i``
-    (paper (3)) from one tick after the disturbance's time, when the run's
+    ``w_i = L⁻¹[t_i/ψ_i] e0_i`` (paper (3)) from one tick after the
+    disturbance's time (``design.prediction.impulse_output_disturbance``, the
+    convention of ``autopilot.summary.disturbance_model``), when the run's
     config had ``sim_disturbances`` on. Needs the ``scenario.toml`` and
     ``config.toml`` attachments; without them no disturbance is predicted.
     """
@@ -114,7 +74,7 @@ def _disturbances(run: Run, controller: Any, t_s: np.ndarray) -> tuple[np.ndarra
     from autopilot.config import parse_config_toml
     from autopilot.errors import AutopilotError
     from autopilot.scenario import parse_scenario_toml
-    from autopilot.summary import disturbance_model
+    from design.prediction import impulse_output_disturbance
 
     try:
         scenario = parse_scenario_toml(scenario_att.data.decode("utf-8"), source=f"{run.path}:{ATTACHMENT_SCENARIO}")
@@ -125,4 +85,5 @@ def _disturbances(run: Run, controller: Any, t_s: np.ndarray) -> tuple[np.ndarra
         return None, ""
     if not config.sim_disturbances:
         return None, "; the scenario's disturbances were not sent (sim_disturbances off)"
-    return disturbance_model(controller, scenario, t_s, sent=True), ", impulse disturbances through the design's t_i/psi_i"
+    impulses = [(d.at_s, d.e0) for d in scenario.disturbances]
+    return impulse_output_disturbance(controller, impulses, t_s), ", impulse disturbances through the design's t_i/psi_i"

@@ -34,20 +34,36 @@ all rows have the same length; nested objects flattened as
 ``<field>_<subfield>`` (``/events``: ``timestamp_sec``, ``timestamp_nsec``).
 Raw MAVLink channels give ``log_time_ns``, ``time_s`` and ``data`` (an object
 array of ``bytes``).
+
+Speed (an hour at 100 Hz is 4 M messages): the scan memory-maps the file, so
+it touches only record heads and message indexes. :meth:`Run.arrays_many`
+decodes only the wanted fields of the wanted channels, in batches of a few
+MiB of JSON per msgspec call; for runs of at least ``PARALLEL_MIN_MESSAGES``
+wanted messages it splits the chunks into contiguous shares decoded by
+forked worker processes (Linux, and only while this process runs no other
+Python thread), whose columns come back through pipes and are joined in
+chunk order: the arrays, and any error, are those of a single pass.
 """
 
 from __future__ import annotations
 
+import contextlib
 import heapq
 import io
 import json
+import mmap
+import operator
 import os
+import pickle
+import signal
 import struct
+import sys
+import threading
 import zlib
-from collections.abc import Iterable, Iterator, Mapping
+from collections.abc import Callable, Iterable, Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 
@@ -60,6 +76,7 @@ _CHUNK_HEAD = struct.Struct("<QQQI")  # message_start_time, message_end_time, un
 _U32 = struct.Struct("<I")
 _U64 = struct.Struct("<Q")
 _MESSAGE_HEAD = struct.Struct("<HIQQ")  # channel_id, sequence, log_time, publish_time
+_INDEX_HEAD = struct.Struct("<HI")  # channel_id, byte length of the (log_time, offset) entries
 _INDEX_ENTRY = np.dtype([("log_time", "<u8"), ("offset", "<u8")])
 
 _OP_HEADER, _OP_FOOTER, _OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE = 0x01, 0x02, 0x03, 0x04, 0x05
@@ -145,9 +162,14 @@ def open_run(path: str | os.PathLike[str], *, validate_crcs: bool = True) -> Run
     """
     path = Path(path)
     try:
-        size = path.stat().st_size
         with open(path, "rb") as f:
-            scan = _scan(f, size, path)
+            size = os.fstat(f.fileno()).st_size
+            data = _map(f, size)
+            try:
+                scan = _scan(data, path)
+            finally:
+                if isinstance(data, mmap.mmap):
+                    data.close()
     except OSError as exc:
         raise LogFormatError(f"cannot read run log {path}: {exc}") from exc
     return Run(path, size, scan, validate_crcs=validate_crcs)
@@ -296,13 +318,23 @@ class Run:
         return self.arrays_many([topic], fields=None if fields is None else {topic: fields})[topic]
 
     def arrays_many(
-        self, topics: Iterable[str], *, fields: Mapping[str, Iterable[str]] | None = None
+        self,
+        topics: Iterable[str],
+        *,
+        fields: Mapping[str, Iterable[str]] | None = None,
+        workers: int | None = None,
     ) -> dict[str, dict[str, np.ndarray]]:
         """``arrays`` of several topics in one pass over the file (faster than one call per topic).
 
         ``fields`` maps a topic to the only fields wanted (a nested object's
         field gives all its ``<field>_<subfield>`` columns); topics not in it
         get every field.
+
+        ``workers``: how many processes decode the chunks, each a contiguous
+        share (default: one per CPU this process may use, at most
+        ``MAX_WORKERS``, for runs of at least ``PARALLEL_MIN_MESSAGES``
+        wanted messages; 1 otherwise). See :func:`_in_forked_workers`: the
+        result is the same for any number.
         """
         topics = list(topics)
         wall_ns0 = self.run_clock[0] if self.run_clock else (self.start_ns or 0)
@@ -311,15 +343,23 @@ class Run:
             info = self.channel(topic)
             wanted = None if fields is None or topic not in fields else list(fields[topic])
             builders[info.id] = _TopicColumns(info, wanted, path=self.path, first=self._first_data(info))
-        for chunk in self._scan.chunks:
-            present = [cid for cid in (chunk.index or {}) if cid in builders and len(chunk.index[cid])]
-            if not present:
-                continue
-            buf = self._chunk_data(chunk)
-            for cid in present:
-                entries = chunk.index[cid]
-                builders[cid].add(entries["log_time"], _slices(buf, entries["offset"]))
+        chunks = [c for c in self._scan.chunks if any(cid in builders and len(e) for cid, e in (c.index or {}).items())]
+        messages = sum(len(e) for c in chunks for cid, e in c.index.items() if cid in builders)
+        ranges = _split_evenly(len(chunks), workers if workers is not None else _default_workers(messages))
+        parts = _in_forked_workers(lambda lo, hi: self._fill(builders, chunks[lo:hi]), ranges)
+        for part in parts:
+            for cid, state in part.items():
+                builders[cid].merge(state)
         return {topic: builders[self.channel(topic).id].finish(wall_ns0) for topic in topics}
+
+    def _fill(self, builders: dict[int, _TopicColumns], chunks: list[_Chunk]) -> dict[int, tuple[list, dict]]:
+        """Decode ``chunks`` into ``builders``; return and clear what they gathered (``_TopicColumns.take``)."""
+        for chunk in chunks:
+            buf = self._chunk_data(chunk)
+            for cid, entries in chunk.index.items():
+                if cid in builders and len(entries):
+                    builders[cid].add(entries["log_time"], _slices(buf, entries["offset"]))
+        return {cid: builder.take() for cid, builder in builders.items()}
 
     def _first_data(self, info: ChannelInfo) -> bytes | None:
         """The first message of a JSON channel that has no schema properties (to learn its keys)."""
@@ -408,17 +448,18 @@ class Run:
 
     def _channel_infos(self) -> list[ChannelInfo]:
         scan = self._scan
+        per_channel: dict[int, list[np.ndarray]] = {}
+        for chunk in scan.chunks:
+            for cid, entries in (chunk.index or {}).items():
+                if len(entries):
+                    per_channel.setdefault(cid, []).append(entries)
         counts: dict[int, int] = {}
         first: dict[int, int] = {}
         last: dict[int, int] = {}
-        for chunk in scan.chunks:
-            for cid, entries in (chunk.index or {}).items():
-                if not len(entries):
-                    continue
-                counts[cid] = counts.get(cid, 0) + len(entries)
-                lo, hi = int(entries["log_time"].min()), int(entries["log_time"].max())
-                first[cid] = min(first.get(cid, lo), lo)
-                last[cid] = max(last.get(cid, hi), hi)
+        for cid, parts in per_channel.items():
+            log_times = np.concatenate([p.view("<u8") for p in parts])[0::2]  # (log_time, offset) pairs
+            counts[cid] = len(log_times)
+            first[cid], last[cid] = int(log_times.min()), int(log_times.max())
         infos = []
         for cid, (topic, encoding, schema_id) in sorted(scan.channels.items()):
             schema_name, schema = "", None
@@ -437,42 +478,56 @@ class Run:
 
 
 # --------------------------------------------------------------------- scan
-def _scan(f: io.BufferedReader, size: int, path: Path) -> _Scan:
+def _map(f: io.BufferedReader, size: int) -> bytes | mmap.mmap:
+    """The file's bytes, memory-mapped (the scan then touches only record heads and indexes), else read."""
+    if size >= len(MCAP_MAGIC):
+        try:
+            return mmap.mmap(f.fileno(), size, access=mmap.ACCESS_READ)
+        except (OSError, ValueError):  # a file that cannot be mapped (some network or special file systems)
+            pass
+    return f.read()
+
+
+def _scan(data: bytes | mmap.mmap, path: Path) -> _Scan:
+    """Walk the top-level records of the file's bytes ``data`` (a memory map: chunk bodies are not touched)."""
     from mcap.data_stream import ReadDataStream
     from mcap.records import Attachment as McapAttachment
     from mcap.records import Channel as McapChannel
     from mcap.records import Header, Metadata, Schema, Statistics
 
-    magic = f.read(len(MCAP_MAGIC))
+    size = len(data)
+    magic = data[: len(MCAP_MAGIC)]
     if magic != MCAP_MAGIC:
         raise LogFormatError(f"{path} is not an MCAP file (it starts with {magic[:8]!r}, expected {MCAP_MAGIC!r})")
     scan = _Scan()
+    unpack_head = _RECORD_HEAD.unpack_from
     offset = len(MCAP_MAGIC)
     while True:
-        head = f.read(_RECORD_HEAD.size)
-        if len(head) < _RECORD_HEAD.size:
+        if offset + _RECORD_HEAD.size > size:
             scan.cut_at = offset
             break
-        opcode, length = _RECORD_HEAD.unpack(head)
+        opcode, length = unpack_head(data, offset)
         body_offset = offset + _RECORD_HEAD.size
         if body_offset + length > size:
             scan.cut_at = offset
             break
         try:
             if opcode == _OP_CHUNK:
-                scan.chunks.append(_read_chunk_head(f, offset, body_offset, length))
+                scan.chunks.append(_read_chunk_head(data, offset, body_offset, length))
             elif opcode == _OP_MESSAGE_INDEX:
-                body = f.read(length)
-                (channel_id,) = struct.unpack_from("<H", body, 0)
-                (nbytes,) = _U32.unpack_from(body, 2)
-                entries = np.frombuffer(body, dtype=_INDEX_ENTRY, count=nbytes // _INDEX_ENTRY.itemsize, offset=6)
+                channel_id, nbytes = _INDEX_HEAD.unpack_from(data, body_offset)
+                count = nbytes // _INDEX_ENTRY.itemsize
+                if length < _INDEX_HEAD.size or _INDEX_HEAD.size + count * _INDEX_ENTRY.itemsize > length:
+                    raise ValueError(f"message index of {nbytes} bytes overruns its record of {length} bytes")
+                first = body_offset + _INDEX_HEAD.size
+                entries = np.frombuffer(data[first : first + count * _INDEX_ENTRY.itemsize], dtype=_INDEX_ENTRY)
                 if scan.chunks:
                     chunk = scan.chunks[-1]
                     if chunk.index is None:
                         chunk.index = {}
                     chunk.index[channel_id] = entries
             elif opcode in (_OP_SCHEMA, _OP_CHANNEL, _OP_HEADER, _OP_METADATA, _OP_ATTACHMENT, _OP_STATISTICS):
-                body = f.read(length)
+                body = data[body_offset : body_offset + length]
                 stream = ReadDataStream(io.BytesIO(body))
                 if opcode == _OP_SCHEMA:
                     s = Schema.read(stream)
@@ -498,24 +553,19 @@ def _scan(f: io.BufferedReader, size: int, path: Path) -> _Scan:
                 raise LogFormatError(f"{path} has a message outside a chunk at byte {offset}; run logs are chunked")
             elif opcode == _OP_DATA_END:
                 scan.data_end = True
-                f.seek(length, io.SEEK_CUR)
             elif opcode == _OP_FOOTER:
-                f.seek(length, io.SEEK_CUR)
-                if f.read(len(MCAP_MAGIC)) == MCAP_MAGIC:
+                end = body_offset + length
+                if data[end : end + len(MCAP_MAGIC)] == MCAP_MAGIC:
                     scan.footer = True
                 else:
-                    scan.cut_at = body_offset + length
+                    scan.cut_at = end
                 break
-            else:
-                f.seek(length, io.SEEK_CUR)
         except LogFormatError:
             raise
         except Exception as exc:  # noqa: BLE001 - any parse failure of a damaged record
             raise LogFormatError(f"{path} has a damaged record (opcode 0x{opcode:02x}) at byte {offset}: {exc}") from exc
         offset = body_offset + length
-        if f.tell() != offset:
-            f.seek(offset)
-    if scan.cut_at is not None and _ends_with_footer(f, size):
+    if scan.cut_at is not None and _ends_with_footer(data):
         raise LogFormatError(
             f"{path} is corrupt: the record at byte {scan.cut_at} runs past the end of the file, "
             f"yet the file ends with a footer (it was finished)"
@@ -527,26 +577,25 @@ def _scan(f: io.BufferedReader, size: int, path: Path) -> _Scan:
     return scan
 
 
-def _ends_with_footer(f: io.BufferedReader, size: int) -> bool:
+def _ends_with_footer(data: bytes | mmap.mmap) -> bool:
     """Whether the file ends with a footer record and the magic: it was finished."""
     tail = _RECORD_HEAD.size + 20 + len(MCAP_MAGIC)  # footer: opcode, length, 8 + 8 + 4 bytes
+    size = len(data)
     if size < len(MCAP_MAGIC) + tail:
         return False
-    f.seek(size - tail)
-    data = f.read(tail)
-    opcode, length = _RECORD_HEAD.unpack_from(data, 0)
-    return opcode == _OP_FOOTER and length == 20 and data.endswith(MCAP_MAGIC)
+    opcode, length = _RECORD_HEAD.unpack_from(data, size - tail)
+    return opcode == _OP_FOOTER and length == 20 and data[size - len(MCAP_MAGIC) :] == MCAP_MAGIC
 
 
-def _read_chunk_head(f: io.BufferedReader, offset: int, body_offset: int, length: int) -> _Chunk:
-    head = f.read(_CHUNK_HEAD.size + 4)
-    start_ns, end_ns, uncompressed_size, crc = _CHUNK_HEAD.unpack_from(head, 0)
-    (name_len,) = _U32.unpack_from(head, _CHUNK_HEAD.size)
+def _read_chunk_head(data: bytes | mmap.mmap, offset: int, body_offset: int, length: int) -> _Chunk:
+    start_ns, end_ns, uncompressed_size, crc = _CHUNK_HEAD.unpack_from(data, body_offset)
+    (name_len,) = _U32.unpack_from(data, body_offset + _CHUNK_HEAD.size)
     if name_len > 64:
         raise ValueError(f"chunk compression name of {name_len} bytes")
-    compression = f.read(name_len).decode()
-    (records_len,) = _U64.unpack(f.read(8))
-    records_offset = body_offset + _CHUNK_HEAD.size + 4 + name_len + 8
+    name_offset = body_offset + _CHUNK_HEAD.size + 4
+    compression = bytes(data[name_offset : name_offset + name_len]).decode()
+    (records_len,) = _U64.unpack_from(data, name_offset + name_len)
+    records_offset = name_offset + name_len + 8
     if records_offset + records_len > body_offset + length:
         raise ValueError(f"chunk records of {records_len} bytes overrun the chunk of {length} bytes")
     return _Chunk(offset, records_offset, records_len, compression, uncompressed_size, crc, start_ns, end_ns)
@@ -610,21 +659,134 @@ def _index_chunk(path: Path, chunk: _Chunk, buf: bytes, scan: _Scan) -> dict[int
     return {cid: np.array(e, dtype=_INDEX_ENTRY) for cid, e in entries.items()}
 
 
+_LENGTH_BYTES = np.arange(1, 1 + _U64.size)  # a record's body length follows its opcode byte
+
+
 def _slices(buf: bytes, offsets: np.ndarray) -> list[bytes]:
-    """The data of the message records at ``offsets`` in a decompressed chunk."""
-    unpack_length = _U64.unpack_from
-    head = _RECORD_HEAD.size + _MESSAGE_HEAD.size
+    """The data of the message records at ``offsets`` in a decompressed chunk.
+
+    The record lengths are gathered with numpy at once; only the slicing is
+    per message.
+    """
+    if not len(offsets):
+        return []
     size = len(buf)
-    out = []
+    if int(offsets.max()) + _RECORD_HEAD.size > size:
+        raise LogFormatError(
+            f"a message index points outside its chunk (corrupt file): offset {int(offsets.max())} in {size} bytes"
+        )
+    at = offsets.astype(np.int64)
+    lengths = np.frombuffer(buf, dtype=np.uint8)[at[:, None] + _LENGTH_BYTES].view("<u8")[:, 0]
+    if int(lengths.max()) > size:
+        raise LogFormatError("a message index points past the end of its chunk (corrupt file)")
+    ends = at + _RECORD_HEAD.size + lengths.astype(np.int64)
+    if int(ends.max()) > size:
+        raise LogFormatError("a message index points past the end of its chunk (corrupt file)")
+    starts = (at + (_RECORD_HEAD.size + _MESSAGE_HEAD.size)).tolist()
+    return [buf[a:b] for a, b in zip(starts, ends.tolist())]
+
+
+# ----------------------------------------------------------------- workers
+#: Most processes ``Run.arrays_many`` decodes with by default.
+MAX_WORKERS = 4
+#: Fewer wanted messages than this are decoded in this process alone (a fork costs a few ms).
+PARALLEL_MIN_MESSAGES = 200_000
+
+_T = TypeVar("_T")
+
+
+def _default_workers(messages: int) -> int:
+    if messages < PARALLEL_MIN_MESSAGES:
+        return 1
     try:
-        for offset in offsets.tolist():
-            end = offset + _RECORD_HEAD.size + unpack_length(buf, offset + 1)[0]
-            if end > size:
-                raise LogFormatError("a message index points past the end of its chunk (corrupt file)")
-            out.append(buf[offset + head : end])
-    except struct.error as exc:
-        raise LogFormatError(f"a message index points outside its chunk (corrupt file): {exc}") from exc
-    return out
+        cpus = len(os.sched_getaffinity(0))
+    except AttributeError:  # not Linux
+        cpus = os.cpu_count() or 1
+    return max(1, min(cpus, MAX_WORKERS))
+
+
+def _split_evenly(n: int, parts: int) -> list[tuple[int, int]]:
+    """``parts`` contiguous ``(lo, hi)`` ranges covering ``range(n)`` (fewer when ``n`` is small)."""
+    parts = max(1, min(parts, n))
+    bounds = [round(k * n / parts) for k in range(parts + 1)]
+    return [(lo, hi) for lo, hi in zip(bounds[:-1], bounds[1:])]
+
+
+def _can_fork() -> bool:
+    """``os.fork`` is safe here: Linux, and no other Python thread (its held locks would stay held in a child)."""
+    return sys.platform == "linux" and threading.active_count() == 1
+
+
+def _in_forked_workers(work: Callable[[int, int], _T], ranges: list[tuple[int, int]]) -> list[_T]:
+    """``[work(lo, hi) for lo, hi in ranges]``, all ranges but the first computed in forked child processes.
+
+    Each child runs ``work`` on its range and sends the result back pickled
+    through a pipe while this process works on the first range; results are
+    returned in range order. A child that fails (an exception, a signal, a
+    result that does not arrive whole) sends nothing and its range is
+    computed again here, so an error is raised here, in range order, exactly
+    as a sequential pass raises it. Without ``_can_fork`` it is that
+    sequential pass.
+    """
+    if len(ranges) < 2 or not _can_fork():
+        return [work(lo, hi) for lo, hi in ranges]
+    children: dict[int, tuple[int, int]] = {}  # range index -> (pid, read end of its pipe), until reaped
+    try:
+        for n, (lo, hi) in enumerate(ranges[1:], start=1):
+            try:
+                children[n] = _fork_worker(work, lo, hi)
+            except OSError:  # no more processes: the ranges left are computed here
+                break
+        results = [work(*ranges[0])]
+        for n, (lo, hi) in enumerate(ranges[1:], start=1):
+            ok, value = _child_result(*children.pop(n)) if n in children else (False, None)
+            results.append(value if ok else work(lo, hi))
+        return results
+    finally:
+        for pid, fd in children.values():  # left by an exception (an interrupt): stop and reap them
+            with contextlib.suppress(OSError):
+                os.close(fd)
+            with contextlib.suppress(OSError):
+                os.kill(pid, signal.SIGKILL)
+                os.waitpid(pid, 0)
+
+
+def _fork_worker(work: Callable[[int, int], Any], lo: int, hi: int) -> tuple[int, int]:
+    read_fd, write_fd = os.pipe()
+    pid = os.fork()
+    if pid == 0:  # the child: compute, send, leave without running the parent's exit handlers
+        status = 1
+        try:
+            os.close(read_fd)
+            payload = pickle.dumps(work(lo, hi), protocol=pickle.HIGHEST_PROTOCOL)
+            with os.fdopen(write_fd, "wb") as out:
+                out.write(payload)
+            status = 0
+        except BaseException:  # noqa: BLE001 - the parent recomputes the range and raises the error itself
+            pass
+        finally:
+            os._exit(status)
+    os.close(write_fd)
+    return pid, read_fd
+
+
+def _child_result(pid: int, fd: int) -> tuple[bool, Any]:
+    """``(True, result)`` of a child that finished, else ``(False, None)``; reaps it and closes ``fd``."""
+    try:
+        with os.fdopen(fd, "rb") as pipe:
+            payload = pipe.read()
+    except BaseException:  # an interrupt while waiting: stop the child, reap it, go on with the interrupt
+        with contextlib.suppress(OSError):
+            os.kill(pid, signal.SIGKILL)
+        os.waitpid(pid, 0)
+        raise
+    _, status = os.waitpid(pid, 0)
+    if status != 0 or not payload:
+        return False, None
+    try:
+        return True, pickle.loads(payload)
+    except Exception:  # noqa: BLE001 - a truncated payload: recompute
+        return False, None
 
 
 def _recovery_note(scan: _Scan, size: int) -> str:
@@ -638,19 +800,26 @@ def _recovery_note(scan: _Scan, size: int) -> str:
 
 # ------------------------------------------------------------------ columns
 class _TopicColumns:
-    """Builds one topic's numpy columns chunk by chunk (small temporaries, one concatenation at the end).
+    """Builds one topic's numpy columns batch by batch (bounded temporaries, one concatenation at the end).
 
     JSON messages are decoded with msgspec into a struct of only the wanted
     fields (others are skipped, about three times faster than decoding dicts
-    and picking fields), each chunk's values become numpy arrays at once.
+    and picking fields). Messages are gathered over chunks into batches of
+    about ``batch_bytes`` of JSON, each decoded in one call and turned into
+    numpy arrays at once, so the per-call costs are paid per batch, not per
+    chunk.
     """
 
-    def __init__(self, info: ChannelInfo, wanted: list[str] | None, *, path: Path, first: bytes | None) -> None:
+    def __init__(
+        self, info: ChannelInfo, wanted: list[str] | None, *, path: Path, first: bytes | None, batch_bytes: int = 4 << 20
+    ) -> None:
         import msgspec
 
         self.topic, self.path, self.raw = info.topic, path, info.schema is None
         self.times: list[np.ndarray] = []
         self.parts: dict[str, list[np.ndarray]] = {}
+        self.batch: list[bytes] = []
+        self.batch_bytes, self.pending_bytes = batch_bytes, 0
         if self.raw:
             return
         properties: dict[str, Any] = dict(info.schema.get("properties", {}))
@@ -667,6 +836,7 @@ class _TopicColumns:
             gc=False,  # rows are not tracked by the cyclic GC: no collections while decoding a million
         )
         self.decoder = msgspec.json.Decoder(list[row])
+        self.getters = [operator.attrgetter(f"f{i}") for i in range(len(self.names))]
 
     def _columns_of(self, values: list[Any], name: str) -> dict[str, list[Any]]:
         prop = self.properties[name]
@@ -681,21 +851,34 @@ class _TopicColumns:
         return self.properties[name]["properties"][sub]
 
     def add(self, log_times: np.ndarray, datas: list[bytes]) -> None:
-        import msgspec
-
+        if not datas:
+            return
         self.times.append(log_times)
         if self.raw:
             data = np.empty(len(datas), dtype=object)
             data[:] = datas
             self.parts.setdefault("data", []).append(data)
             return
+        piece = b",".join(datas)
+        self.batch.append(piece)
+        self.pending_bytes += len(piece)
+        if self.pending_bytes >= self.batch_bytes:
+            self._decode_batch()
+
+    def _decode_batch(self) -> None:
+        import msgspec
+
+        if not self.batch:
+            return
+        text = b"[" + b",".join(self.batch) + b"]"
+        self.batch, self.pending_bytes = [], 0
         try:
-            rows = self.decoder.decode(b"[" + b",".join(datas) + b"]")
+            rows = self.decoder.decode(text)
         except (msgspec.DecodeError, msgspec.ValidationError) as exc:
             raise LogFormatError(f"channel {self.topic!r} of {self.path} holds a message that is not a JSON object: {exc}") from exc
-        for i, name in enumerate(self.names):
-            attr = f"f{i}"
-            for column, values in self._columns_of([getattr(r, attr) for r in rows], name).items():
+        del text
+        for name, getter in zip(self.names, self.getters):
+            for column, values in self._columns_of(list(map(getter, rows)), name).items():
                 try:
                     array = _column(values, self._prop(column))
                 except (TypeError, ValueError) as exc:
@@ -705,10 +888,25 @@ class _TopicColumns:
                     ) from exc
                 self.parts.setdefault(column, []).append(array)
 
+    def take(self) -> tuple[list[np.ndarray], dict[str, list[np.ndarray]]]:
+        """What was gathered so far, ``(times, parts)``, handed over (see ``merge``) and cleared here."""
+        self._decode_batch()
+        state = (self.times, self.parts)
+        self.times, self.parts = [], {}
+        return state
+
+    def merge(self, state: tuple[list[np.ndarray], dict[str, list[np.ndarray]]]) -> None:
+        """Append a ``take`` of later chunks."""
+        times, parts = state
+        self.times.extend(times)
+        for column, arrays in parts.items():
+            self.parts.setdefault(column, []).extend(arrays)
+
     def finish(self, wall_ns0: int) -> dict[str, np.ndarray]:
+        self._decode_batch()
         times = np.concatenate(self.times).astype(np.int64) if self.times else np.zeros(0, dtype=np.int64)
-        order = np.argsort(times, kind="stable")
-        in_order = bool(np.all(order == np.arange(len(order))))
+        in_order = bool(np.all(times[1:] >= times[:-1]))  # then the stable sort below is the identity
+        order = None if in_order else np.argsort(times, kind="stable")
         out: dict[str, np.ndarray] = {"log_time_ns": times if in_order else times[order]}
         out["time_s"] = (out["log_time_ns"] - wall_ns0) / 1e9
         if self.raw:
@@ -758,13 +956,13 @@ def _column(values: list[Any], prop: dict[str, Any]) -> np.ndarray:
     kinds = set(kinds) if isinstance(kinds, list) else {kinds}
     kinds.discard("null")
     if kinds == {"integer"}:
-        if all(v is not None for v in values):
+        if None not in values:
             return np.array(values, dtype=np.int64)
         return np.array(values, dtype=np.float64)
     if kinds == {"number"}:
         return np.array(values, dtype=np.float64)
     if kinds == {"boolean"}:
-        return np.array([bool(v) for v in values], dtype=bool)
+        return np.array(list(map(bool, values)), dtype=bool)
     if kinds == {"array"}:
         lengths = {len(v) for v in values if isinstance(v, list)}
         if len(lengths) == 1 and all(isinstance(v, list) for v in values):

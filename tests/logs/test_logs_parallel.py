@@ -1,0 +1,87 @@
+"""Decoding in forked workers (``Run.arrays_many(workers=...)``) gives what one process gives, errors included."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import logs.reader as reader
+from logs import channels
+from logs.errors import LogFormatError
+from logs.reader import open_run
+
+ROOT = Path(__file__).resolve().parents[2]
+SAMPLE = ROOT / "tests" / "data" / "sample_run.mcap"
+
+
+@pytest.fixture
+def forks(monkeypatch: pytest.MonkeyPatch) -> list[tuple[int, int]]:
+    """The ranges handed to forked children (the test needs the forked path, not the sequential fallback)."""
+    if not reader._can_fork():
+        pytest.skip("os.fork is not safe here (not Linux, or another Python thread is running)")
+    ranges: list[tuple[int, int]] = []
+    original = reader._fork_worker
+
+    def counting(work, lo, hi):  # noqa: ANN001, ANN202 - same signature as the original
+        ranges.append((lo, hi))
+        return original(work, lo, hi)
+
+    monkeypatch.setattr(reader, "_fork_worker", counting)
+    return ranges
+
+
+def _assert_same(a: dict[str, dict[str, np.ndarray]], b: dict[str, dict[str, np.ndarray]]) -> None:
+    assert a.keys() == b.keys()
+    for topic in a:
+        assert a[topic].keys() == b[topic].keys(), topic
+        for column in a[topic]:
+            x, y = a[topic][column], b[topic][column]
+            assert x.dtype == y.dtype and x.shape == y.shape, (topic, column)
+            if x.dtype == object:
+                assert x.tolist() == y.tolist(), (topic, column)
+            else:
+                np.testing.assert_array_equal(x, y, err_msg=f"{topic} {column}")
+
+
+@pytest.mark.parametrize("workers", [2, 3, 5])
+def test_forked_workers_give_the_same_arrays(forks: list[tuple[int, int]], workers: int) -> None:
+    run = open_run(SAMPLE)
+    alone = run.arrays_many(run.topics, workers=1)
+    assert not forks
+    together = run.arrays_many(run.topics, workers=workers)
+    assert len(forks) == workers - 1 and forks[-1][1] == len(run._scan.chunks)
+    _assert_same(alone, together)
+    assert len(together[channels.SETPOINT.topic]["tick"]) == run.counts[channels.SETPOINT.topic]
+
+
+def test_small_runs_stay_in_one_process(forks: list[tuple[int, int]]) -> None:
+    run = open_run(SAMPLE)
+    assert run.message_count < reader.PARALLEL_MIN_MESSAGES
+    run.arrays_many(run.topics)
+    assert not forks
+
+
+def test_a_damaged_chunk_in_a_childs_share_raises_the_same_error(tmp_path: Path, forks: list[tuple[int, int]]) -> None:
+    run = open_run(SAMPLE)
+    last = run._scan.chunks[-1]
+    data = bytearray(SAMPLE.read_bytes())
+    data[last.body_offset + last.body_size // 2] ^= 0xFF  # inside the last chunk's zstd stream: a child's share
+    bad = tmp_path / "corrupt.mcap"
+    bad.write_bytes(bytes(data))
+    damaged = open_run(bad)
+    with pytest.raises(LogFormatError) as alone:
+        damaged.arrays_many(damaged.topics, workers=1)
+    with pytest.raises(LogFormatError) as together:
+        damaged.arrays_many(damaged.topics, workers=2)
+    assert forks and str(together.value) == str(alone.value)
+    assert f"chunk at byte {last.offset}" in str(alone.value)
+
+
+def test_split_evenly_covers_every_chunk_once() -> None:
+    for n in (0, 1, 2, 7, 3600):
+        for parts in (1, 2, 3, 4):
+            ranges = reader._split_evenly(n, parts)
+            covered = [k for lo, hi in ranges for k in range(lo, hi)]
+            assert covered == list(range(n)) and all(hi > lo for lo, hi in ranges) or n == 0
