@@ -57,6 +57,7 @@ from logs.recorder import McapRecorder  # noqa: E402
 GOAL_RECORD_US = 50.0
 GOAL_ADDED_DELAY_MS = 1.0
 GOAL_ANALYZE_HOUR_S = 5.0
+SAMPLE_RUN = ROOT / "tests" / "data" / "sample_run.mcap"
 
 
 def _tick_records(k: int, t_ns: int) -> list[tuple[bool, str, int, object]]:
@@ -271,22 +272,28 @@ def bench_analyze_hour(seconds: float, *, repeat: int = 1) -> dict[str, float]:
     from logs.analyze_run import analyze_run
     from logs.reader import open_run
 
-    cli, in_process = [], []
+    cli, in_process, start_up = [], [], []
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "hour.mcap"
         t0 = time.perf_counter()
         messages = synthesize_hour(path, seconds=seconds)
         synth_s = time.perf_counter() - t0
         env = {**os.environ, "PYTHONPATH": str(ROOT), "XDG_CONFIG_HOME": os.environ.get("XDG_CONFIG_HOME", str(Path(tmp) / "config"))}
-        for _ in range(repeat):
+
+        def analyze_cli(run_path: Path) -> tuple[float, subprocess.CompletedProcess[str]]:
             t0 = time.perf_counter()
             done = subprocess.run(
-                [sys.executable, "-m", "autopilot", "analyze", "--json", str(path)],
+                [sys.executable, "-m", "autopilot", "analyze", "--json", str(run_path)],
                 capture_output=True, text=True, timeout=600, cwd=ROOT, env=env,
             )
-            cli.append(time.perf_counter() - t0)
             if done.returncode != 0:
                 raise RuntimeError(f"autopilot analyze failed: {done.stderr}")
+            return time.perf_counter() - t0, done
+
+        for _ in range(repeat):
+            start_up.append(analyze_cli(SAMPLE_RUN)[0])
+            wall_s, done = analyze_cli(path)
+            cli.append(wall_s)
             t0 = time.perf_counter()
             run = open_run(path)
             result, _, _ = analyze_run(run)
@@ -299,6 +306,7 @@ def bench_analyze_hour(seconds: float, *, repeat: int = 1) -> dict[str, float]:
         "analyze_s": float(np.median(in_process)), "analyze_min_s": min(in_process), "analyze_max_s": max(in_process),
         "cli_s": float(np.median(cli)), "cli_min_s": min(cli), "cli_max_s": max(cli),
         "synth_s": synth_s, "messages": float(messages), "mib": size / 2**20, "steps": float(len(result["steps"])),
+        "start_up_s": float(np.median(start_up)),
     }
 
 
@@ -328,6 +336,7 @@ def main() -> int:
             ("  open_run + analyze_run in-process (imports warm), median", f"{analyze_hour_s:.2f} s", f"< {GOAL_ANALYZE_HOUR_S:.0f} s", analyze_hour_s < GOAL_ANALYZE_HOUR_S),
             ("  in-process min / max", f"{hour['analyze_min_s'] * scale:.2f} / {hour['analyze_max_s'] * scale:.2f} s", "", None),
             ("  (synthesizing that hour)", f"{hour['synth_s'] * scale:.1f} s", "", None),
+            ("  (start-up: `autopilot analyze` of the 30 s sample run, wall, median, not scaled)", f"{hour['start_up_s']:.2f} s", "", None),
         ]
     width = max(len(r[0]) for r in rows)
     print(f"{'measure':<{width}}  {'value':>22}  {'goal':>8}  ok")

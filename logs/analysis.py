@@ -63,7 +63,7 @@ FIELDS: dict[str, tuple[str, ...]] = {
     SETPOINT.topic: (*_TICK, *(f for _, f, _, _ in CHANNELS)),
     CONTROLLER_STATE.topic: (*_TICK, *(m for _, _, m, _ in CHANNELS)),
     COMMAND.topic: (*_TICK, "engaged", *(x for a in ACTUATORS for x in a[1:4])),
-    LOOP_TIMING.topic: (*_TICK, *TIMING_FIELDS, "overruns"),
+    LOOP_TIMING.topic: (*TIMING_FIELDS, "overruns"),
     EVENTS.topic: ("name", "level", "message"),
 }
 PERCENTILES = (50.0, 90.0, 99.0, 99.9, 100.0)
@@ -254,6 +254,8 @@ def _align(ticks: np.ndarray, other_ticks: np.ndarray, values: np.ndarray) -> np
     """``values`` (indexed by ``other_ticks``) at ``ticks``; NaN where a tick is missing."""
     other_ticks = np.asarray(other_ticks)
     values = np.asarray(values, dtype=float)
+    if np.array_equal(other_ticks, ticks) and bool(np.all(ticks[1:] > ticks[:-1])):
+        return values.copy()  # the usual case, one record per tick on both channels: nothing to look up
     out = np.full(len(ticks), np.nan)
     if len(other_ticks) == 0:
         return out

@@ -284,11 +284,23 @@ class Run:
         except (ValueError, UnicodeDecodeError) as exc:
             raise LogFormatError(f"attachment {name!r} of {self.path} is not valid JSON: {exc}") from exc
 
-    def verify(self) -> int:
-        """Decompress every chunk and check its CRC; return how many. ``LogFormatError`` on damage."""
-        for chunk in self._scan.chunks:
-            self._chunk_data(chunk)
-        return len(self._scan.chunks)
+    def verify(self, *, workers: int | None = None) -> int:
+        """Decompress every chunk and check its CRC; return how many. ``LogFormatError`` on damage.
+
+        ``workers`` as for :meth:`arrays_many` (by default several for runs of
+        at least ``PARALLEL_MIN_MESSAGES`` messages); the first damaged chunk
+        in file order is the one reported either way.
+        """
+        chunks = self._scan.chunks
+
+        def check(lo: int, hi: int) -> int:
+            with self._chunks() as reader:
+                for chunk in chunks[lo:hi]:
+                    reader.data(chunk)
+            return hi - lo
+
+        ranges = _split_evenly(len(chunks), workers if workers is not None else _default_workers(self.message_count))
+        return sum(_in_forked_workers(check, ranges))
 
     # ----------------------------------------------------------------- data
     def raw_messages(self, topic: str) -> tuple[np.ndarray, list[bytes]]:
@@ -354,11 +366,15 @@ class Run:
 
     def _fill(self, builders: dict[int, _TopicColumns], chunks: list[_Chunk]) -> dict[int, tuple[list, dict]]:
         """Decode ``chunks`` into ``builders``; return and clear what they gathered (``_TopicColumns.take``)."""
-        for chunk in chunks:
-            buf = self._chunk_data(chunk)
-            for cid, entries in chunk.index.items():
-                if cid in builders and len(entries):
-                    builders[cid].add(entries["log_time"], _slices(buf, entries["offset"]))
+        with self._chunks() as reader:
+            for chunk in chunks:
+                buf = reader.data(chunk)
+                present = [(cid, e) for cid, e in chunk.index.items() if cid in builders and len(e)]
+                datas = _slices(buf, np.concatenate([e["offset"] for _, e in present]))  # one call for every channel
+                start = 0
+                for cid, entries in present:
+                    builders[cid].add(entries["log_time"], datas[start : start + len(entries)])
+                    start += len(entries)
         return {cid: builder.take() for cid, builder in builders.items()}
 
     def _first_data(self, info: ChannelInfo) -> bytes | None:
@@ -373,23 +389,24 @@ class Run:
         chunks = sorted(self._scan.chunks, key=lambda c: (c.start_ns, c.offset))
         heap: list[tuple[int, int, int, int, Any]] = []  # log_time, chunk, offset (write order on ties), channel, payload
         i = 0
-        while i < len(chunks) or heap:
-            while i < len(chunks) and (not heap or chunks[i].start_ns <= heap[0][0]):
-                buf = self._chunk_data(chunks[i])
-                for channel_id, entries in (chunks[i].index or {}).items():
-                    info = wanted.get(channel_id)
-                    if info is None:
-                        continue
-                    payloads: list[Any] = _slices(buf, entries["offset"])
-                    if decode and info.schema is not None:
-                        payloads = self._decode(info.topic, payloads)
-                    for t, offset, payload in zip(entries["log_time"].tolist(), entries["offset"].tolist(), payloads):
-                        heapq.heappush(heap, (t, i, offset, channel_id, payload))
-                i += 1
-            if not heap:
-                continue
-            t, _, _, channel_id, payload = heapq.heappop(heap)
-            yield Message(wanted[channel_id].topic, t, payload)
+        with self._chunks() as reader:
+            while i < len(chunks) or heap:
+                while i < len(chunks) and (not heap or chunks[i].start_ns <= heap[0][0]):
+                    buf = reader.data(chunks[i])
+                    for channel_id, entries in (chunks[i].index or {}).items():
+                        info = wanted.get(channel_id)
+                        if info is None:
+                            continue
+                        payloads: list[Any] = _slices(buf, entries["offset"])
+                        if decode and info.schema is not None:
+                            payloads = self._decode(info.topic, payloads)
+                        for t, offset, payload in zip(entries["log_time"].tolist(), entries["offset"].tolist(), payloads):
+                            heapq.heappush(heap, (t, i, offset, channel_id, payload))
+                    i += 1
+                if not heap:
+                    continue
+                t, _, _, channel_id, payload = heapq.heappop(heap)
+                yield Message(wanted[channel_id].topic, t, payload)
 
     # ------------------------------------------------------------- internals
     def _decode(self, topic: str, datas: list[bytes]) -> list[dict[str, Any]]:
@@ -399,15 +416,16 @@ class Run:
         ids = {self.channel(t).id: t for t in topics}
         times: dict[str, list[np.ndarray]] = {t: [] for t in topics}
         datas: dict[str, list[bytes]] = {t: [] for t in topics}
-        for chunk in self._scan.chunks:
-            present = [cid for cid in (chunk.index or {}) if cid in ids and len(chunk.index[cid])]
-            if not present:
-                continue
-            buf = self._chunk_data(chunk)
-            for cid in present:
-                entries = chunk.index[cid]
-                times[ids[cid]].append(entries["log_time"])
-                datas[ids[cid]].extend(_slices(buf, entries["offset"]))
+        with self._chunks() as reader:
+            for chunk in self._scan.chunks:
+                present = [cid for cid in (chunk.index or {}) if cid in ids and len(chunk.index[cid])]
+                if not present:
+                    continue
+                buf = reader.data(chunk)
+                for cid in present:
+                    entries = chunk.index[cid]
+                    times[ids[cid]].append(entries["log_time"])
+                    datas[ids[cid]].extend(_slices(buf, entries["offset"]))
         out = {}
         for topic in topics:
             t = np.concatenate(times[topic]) if times[topic] else np.zeros(0, dtype="<u8")
@@ -422,15 +440,13 @@ class Run:
     def _chunk_data(self, chunk: _Chunk) -> bytes:
         if self._cache is not None and self._cache[0] == chunk.offset:
             return self._cache[1]
-        try:
-            with open(self.path, "rb") as f:
-                f.seek(chunk.body_offset)
-                body = f.read(chunk.body_size)
-        except OSError as exc:
-            raise LogFormatError(f"cannot read run log {self.path}: {exc}") from exc
-        data = _decompress(self.path, chunk, body, validate_crc=self._validate_crcs)
+        with self._chunks() as chunks:
+            data = chunks.data(chunk)
         self._cache = (chunk.offset, data)
         return data
+
+    def _chunks(self) -> _ChunkReader:
+        return _ChunkReader(self.path, validate_crc=self._validate_crcs)
 
     def _complete_indexes(self) -> None:
         """Index chunks that have no message index, and learn channels defined inside chunks."""
@@ -601,12 +617,45 @@ def _read_chunk_head(data: bytes | mmap.mmap, offset: int, body_offset: int, len
     return _Chunk(offset, records_offset, records_len, compression, uncompressed_size, crc, start_ns, end_ns)
 
 
-def _decompress(path: Path, chunk: _Chunk, body: bytes, *, validate_crc: bool) -> bytes:
+class _ChunkReader:
+    """Chunks of one file read through one open descriptor (``os.pread``) and one zstd context: one pass."""
+
+    def __init__(self, path: Path, *, validate_crc: bool) -> None:
+        self.path, self.validate_crc = path, validate_crc
+        self.zstd: Any = None
+        try:
+            self.file = open(path, "rb")
+        except OSError as exc:
+            raise LogFormatError(f"cannot read run log {path}: {exc}") from exc
+
+    def __enter__(self) -> _ChunkReader:
+        return self
+
+    def __exit__(self, *exc_info: object) -> None:
+        self.file.close()
+
+    def data(self, chunk: _Chunk) -> bytes:
+        """The decompressed (and CRC-checked) records of ``chunk``."""
+        try:
+            body = os.pread(self.file.fileno(), chunk.body_size, chunk.body_offset)
+        except OSError as exc:
+            raise LogFormatError(f"cannot read run log {self.path}: {exc}") from exc
+        if len(body) != chunk.body_size:
+            raise LogFormatError(f"run log {self.path} ends inside the chunk at byte {chunk.offset} (it was cut since it was opened)")
+        if chunk.compression == "zstd" and self.zstd is None:
+            try:
+                import zstandard
+            except ImportError as exc:
+                raise LogFormatError(f"chunk at byte {chunk.offset} of {self.path} needs zstd: {exc}") from exc
+            self.zstd = zstandard.ZstdDecompressor()
+        return _decompress(self.path, chunk, body, validate_crc=self.validate_crc, zstd=self.zstd)
+
+
+def _decompress(path: Path, chunk: _Chunk, body: bytes, *, validate_crc: bool, zstd: Any) -> bytes:
+    """``zstd``: the ``zstandard.ZstdDecompressor`` for zstd chunks (reused across a pass)."""
     try:
         if chunk.compression == "zstd":
-            import zstandard
-
-            data = zstandard.ZstdDecompressor().decompress(body, max_output_size=chunk.uncompressed_size)
+            data = zstd.decompress(body, max_output_size=chunk.uncompressed_size)
         elif chunk.compression == "":
             data = body
         elif chunk.compression == "lz4":
@@ -690,7 +739,7 @@ def _slices(buf: bytes, offsets: np.ndarray) -> list[bytes]:
 #: Most processes ``Run.arrays_many`` decodes with by default.
 MAX_WORKERS = 4
 #: Fewer wanted messages than this are decoded in this process alone (a fork costs a few ms).
-PARALLEL_MIN_MESSAGES = 200_000
+PARALLEL_MIN_MESSAGES = 20_000
 
 _T = TypeVar("_T")
 
@@ -751,16 +800,36 @@ def _in_forked_workers(work: Callable[[int, int], _T], ranges: list[tuple[int, i
                 os.waitpid(pid, 0)
 
 
+_F_SETPIPE_SZ = 1031  # Linux fcntl: a pipe's capacity (default 64 KiB)
+_PIPE_BYTES = 1 << 20
+_SIZES = struct.Struct("<QQ")  # pickle stream bytes, number of out-of-band buffers
+
+
 def _fork_worker(work: Callable[[int, int], Any], lo: int, hi: int) -> tuple[int, int]:
+    """Fork a child that sends ``work(lo, hi)`` back; return its pid and the read end of its pipe.
+
+    The result goes as a protocol-5 pickle with out-of-band buffers (the
+    numpy arrays' memory is written to the pipe as it is, not copied into
+    the pickle first): sizes, pickle stream, then each buffer.
+    """
+    import fcntl  # POSIX only, as fork is
+
     read_fd, write_fd = os.pipe()
+    with contextlib.suppress(OSError):
+        fcntl.fcntl(write_fd, _F_SETPIPE_SZ, _PIPE_BYTES)
     pid = os.fork()
     if pid == 0:  # the child: compute, send, leave without running the parent's exit handlers
         status = 1
         try:
             os.close(read_fd)
-            payload = pickle.dumps(work(lo, hi), protocol=pickle.HIGHEST_PROTOCOL)
-            with os.fdopen(write_fd, "wb") as out:
-                out.write(payload)
+            buffers: list[pickle.PickleBuffer] = []
+            stream = pickle.dumps(work(lo, hi), protocol=5, buffer_callback=buffers.append)
+            raws = [b.raw() for b in buffers]
+            with os.fdopen(write_fd, "wb", buffering=0) as out:
+                for part in (_SIZES.pack(len(stream), len(raws)), struct.pack(f"<{len(raws)}Q", *(r.nbytes for r in raws)), stream, *raws):
+                    view = memoryview(part)
+                    while len(view):
+                        view = view[out.write(view) :]
             status = 0
         except BaseException:  # noqa: BLE001 - the parent recomputes the range and raises the error itself
             pass
@@ -770,23 +839,49 @@ def _fork_worker(work: Callable[[int, int], Any], lo: int, hi: int) -> tuple[int
     return pid, read_fd
 
 
+def _read_exact(pipe: io.FileIO, size: int) -> bytearray | None:
+    """``size`` bytes from ``pipe``, ``None`` if it ends first."""
+    data = bytearray(size)
+    view = memoryview(data)
+    while len(view):
+        got = pipe.readinto(view)
+        if not got:
+            return None
+        view = view[got:]
+    return data
+
+
 def _child_result(pid: int, fd: int) -> tuple[bool, Any]:
     """``(True, result)`` of a child that finished, else ``(False, None)``; reaps it and closes ``fd``."""
     try:
-        with os.fdopen(fd, "rb") as pipe:
-            payload = pipe.read()
+        with os.fdopen(fd, "rb", buffering=0) as pipe:
+            value = _receive(pipe)
     except BaseException:  # an interrupt while waiting: stop the child, reap it, go on with the interrupt
         with contextlib.suppress(OSError):
             os.kill(pid, signal.SIGKILL)
         os.waitpid(pid, 0)
         raise
     _, status = os.waitpid(pid, 0)
-    if status != 0 or not payload:
-        return False, None
+    return (True, value[0]) if status == 0 and value is not None else (False, None)
+
+
+def _receive(pipe: io.FileIO) -> tuple[Any] | None:
+    """What ``_fork_worker``'s child sent, as a 1-tuple; ``None`` if it did not arrive whole."""
+    head = _read_exact(pipe, _SIZES.size)
+    if head is None:
+        return None
+    stream_size, count = _SIZES.unpack(head)
+    sizes = _read_exact(pipe, 8 * count)
+    stream = _read_exact(pipe, stream_size) if sizes is not None else None
+    if stream is None:
+        return None
+    buffers = [_read_exact(pipe, size) for size in struct.unpack(f"<{count}Q", sizes)]
+    if any(b is None for b in buffers):
+        return None
     try:
-        return True, pickle.loads(payload)
-    except Exception:  # noqa: BLE001 - a truncated payload: recompute
-        return False, None
+        return (pickle.loads(stream, buffers=buffers),)
+    except Exception:  # noqa: BLE001 - a damaged payload: recompute
+        return None
 
 
 def _recovery_note(scan: _Scan, size: int) -> str:

@@ -85,3 +85,21 @@ def test_split_evenly_covers_every_chunk_once() -> None:
             ranges = reader._split_evenly(n, parts)
             covered = [k for lo, hi in ranges for k in range(lo, hi)]
             assert covered == list(range(n)) and all(hi > lo for lo, hi in ranges) or n == 0
+
+
+def test_verify_in_workers_reports_the_first_damaged_chunk(tmp_path: Path, forks: list[tuple[int, int]]) -> None:
+    run = open_run(SAMPLE)
+    assert run.verify(workers=3) == run.verify(workers=1) == len(run._scan.chunks)
+    data = bytearray(SAMPLE.read_bytes())
+    for chunk in (run._scan.chunks[-1], run._scan.chunks[6]):  # in the second and third shares: the earlier is reported
+        data[chunk.body_offset + chunk.body_size // 2] ^= 0xFF
+    bad = tmp_path / "corrupt.mcap"
+    bad.write_bytes(bytes(data))
+    damaged = open_run(bad)
+    with pytest.raises(LogFormatError) as alone:
+        damaged.verify(workers=1)
+    forks.clear()
+    with pytest.raises(LogFormatError) as together:
+        damaged.verify(workers=3)
+    assert len(forks) == 2 and str(together.value) == str(alone.value)
+    assert f"chunk at byte {run._scan.chunks[6].offset}" in str(alone.value)
