@@ -276,7 +276,10 @@ class DeadlineClock:
 
 
 def enable_sched_fifo(priority: int) -> None:
-    """Run this process under SCHED_FIFO at ``priority`` (needs CAP_SYS_NICE or root)."""
+    """Run the calling thread, and the threads it starts later, under SCHED_FIFO at ``priority``.
+
+    Needs CAP_SYS_NICE, root, or an RLIMIT_RTPRIO of at least ``priority``.
+    """
     if not hasattr(os, "sched_setscheduler"):
         raise AutopilotError("sched_fifo: this platform has no sched_setscheduler")
     try:
@@ -372,7 +375,7 @@ def _libc() -> ctypes.CDLL:
 
 def get_timer_slack_ns() -> int | None:
     """The calling thread's timer slack in ns (``None`` where ``prctl`` is not available)."""
-    if not platform.system() == "Linux":
+    if platform.system() != "Linux":
         return None
     return int(_libc().prctl(_PR_GET_TIMERSLACK, ctypes.c_ulong(0), ctypes.c_ulong(0), ctypes.c_ulong(0), ctypes.c_ulong(0)))
 
