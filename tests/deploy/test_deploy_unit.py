@@ -42,6 +42,17 @@ def _unit(repo_root: Path) -> dict[str, list[str]]:
     return entries
 
 
+def _fifo_permitted(config) -> bool:
+    from autopilot.errors import AutopilotError
+    from autopilot.scheduler import probe_realtime, realtime_request
+
+    try:
+        probe_realtime(realtime_request(config))
+    except AutopilotError:
+        return False
+    return True
+
+
 def _command(repo_root: Path, tmp_path: Path, sim_url: str, controller_file: Path, sha256: str) -> tuple[list[str], dict[str, str]]:
     unit = _unit(repo_root)
     argv = shlex.split(unit["ExecStart"][0])
@@ -51,8 +62,12 @@ def _command(repo_root: Path, tmp_path: Path, sim_url: str, controller_file: Pat
     key_path = tmp_path / "signing.key"
     key_path.write_bytes(KEY)
     os.chmod(key_path, 0o600)
+    config = config_from_mapping(shipped, source="companion.toml")
+    if config.sched_policy == "fifo" and not _fifo_permitted(config):
+        # the unit grants the priority (LimitRTPRIO); a test host without it flies the same config under "auto"
+        config = replace(config, sched_policy="auto")
     config = replace(
-        config_from_mapping(shipped, source="companion.toml"),
+        config,
         connect=sim_url,
         controller=str(controller_file),
         controller_sha256=sha256,
