@@ -26,9 +26,9 @@
    demo), then ``autopilot analyze --json`` is timed as a subprocess (wall,
    interpreter start-up and imports included: what the user waits for) and
    ``open_run`` + ``analyze_run`` in this process (imports warm); medians
-   over ``--repeat`` runs. ``--quick`` synthesizes 6 minutes and scales both
-   by 10, start-up included (pessimistic); ``--only analyze`` without
-   ``--quick`` measures the real hour.
+   over ``--repeat`` runs. Always a real hour, also with ``--quick``
+   (synthesized by two processes in about 5 s): a shorter run scaled up
+   multiplies the fixed start-up (about 0.35 s of imports) too.
 
     PYTHONPATH=. python benchmarks/bench_logs.py --only analyze [--repeat 5]
 """
@@ -172,12 +172,15 @@ def _scenario_text(seconds: float) -> str:
 
 
 def synthesize_hour(path: Path, *, rate_hz: float = 100.0, seconds: float = 3600.0) -> int:
-    """Write ``seconds`` of a 100 Hz run as MCAP chunks directly (one chunk per second); returns messages."""
-    import zlib
+    """Write ``seconds`` of a 100 Hz run as MCAP chunks directly (one chunk per second); returns messages.
 
-    import zstandard
+    The chunks are made by two forked processes, 5-minute pieces each, written in order.
+    """
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
     from mcap.data_stream import RecordBuilder
-    from mcap.records import Attachment, Channel, Chunk, DataEnd, Footer, Header, MessageIndex, Metadata, Schema
+    from mcap.records import Attachment, Channel, DataEnd, Footer, Header, Metadata, Schema
 
     from autopilot.config import config_from_mapping
     from design.aircraft_file import read_aircraft_file
@@ -186,85 +189,107 @@ def synthesize_hour(path: Path, *, rate_hz: float = 100.0, seconds: float = 3600
 
     document = controller_document(design_controller(read_aircraft_file(ROOT / "design" / "aircraft" / "paper.toml"), rate_hz=rate_hz))
     config = config_from_mapping({"rate_hz": rate_hz, "lockstep": True, "sim_disturbances": True})
-    wall0, mono0 = 1_797_000_000_000_000_000, 1_000_000_000
-    ids = {c.topic: n + 1 for n, c in enumerate(ch.ALL_CHANNELS)}
     out = RecordBuilder()
     Header(profile="", library="bench_logs").write(out)
-    Metadata(name=ch.METADATA_RUN, metadata={"run_clock_wall_ns": str(wall0), "run_clock_mono_ns": str(mono0), "aircraft": "paper"}).write(out)
+    Metadata(name=ch.METADATA_RUN, metadata={"run_clock_wall_ns": str(_WALL0), "run_clock_mono_ns": str(_MONO0), "aircraft": "paper"}).write(out)
     for name, media_type, data in (
         (ch.ATTACHMENT_CONTROLLER, "application/json", json.dumps(document).encode()),
         (ch.ATTACHMENT_SCENARIO, "application/toml", _scenario_text(seconds).encode()),
         (ch.ATTACHMENT_CONFIG, "application/toml", config.to_toml().encode()),
     ):
-        Attachment(create_time=wall0, log_time=wall0, name=name, media_type=media_type, data=data).write(out)
+        Attachment(create_time=_WALL0, log_time=_WALL0, name=name, media_type=media_type, data=data).write(out)
     for n, c in enumerate(ch.ALL_CHANNELS):
         if c.schema is not None:
             Schema(id=n + 1, name=c.schema_name, encoding="jsonschema", data=json.dumps(c.schema).encode()).write(out)
         Channel(id=n + 1, topic=c.topic, message_encoding=c.message_encoding, schema_id=n + 1 if c.schema else 0, metadata={}).write(out)
-    compressor = zstandard.ZstdCompressor()
-    rng = np.random.default_rng(0)
-    period_ns = int(1e9 / rate_hz)
-    per_chunk = int(rate_hz)
     n_ticks = int(seconds * rate_hz)
-    noise = rng.normal(0.0, 1.0, size=(n_ticks, 4)).tolist()  # Python floats: %r gives plain JSON numbers
-    raw_in, raw_out = bytes(range(40)), bytes(range(50))
-    disturbance_tick = round(DISTURBANCE_AT_S * rate_hz)
+    piece = int(300 * rate_hz)
     messages = 0
-    with open(path, "wb") as f:
+    with open(path, "wb") as f, ProcessPoolExecutor(2, mp_context=multiprocessing.get_context("fork")) as pool:
         f.write(b"\x89MCAP0\r\n")
         f.write(out.end())
-        for c0 in range(0, n_ticks, per_chunk):
-            parts: list[bytes] = []
-            index: dict[int, list[tuple[int, int]]] = {}
-            pos = 0
-            for k in range(c0, min(n_ticks, c0 + per_chunk)):
-                t_ns = mono0 + 100_000_000 + k * period_ns
-                log = wall0 + (t_ns - mono0)
-                ft = k / rate_hz
-                sp_v = 201.0 + (4.0 if (k // 3000) % 2 else 0.0)
-                sp_q = 0.04 + (0.05 if (k // 2000) % 2 else 0.0)
-                v = sp_v + 0.05 * noise[k][0]
-                q = sp_q + 0.001 * noise[k][1]
-                tick = b'"tick":%d,"tick_mono_ns":%d,"flight_time_s":%r' % (k, t_ns, ft)
-                payloads = (
-                    (ids[ch.MAVLINK_IN.topic], raw_in),
-                    (ids[ch.TELEMETRY.topic], b'{"arrival_mono_ns":%d,"message":"VFR_HUD","vehicle_time_us":%r,"airspeed_m_s":%r,"groundspeed_m_s":%r,"pitch_rad":null,"pitch_rate_rad_s":null,"roll_rad":null,"altitude_m":1000.0,"climb_m_s":0.0,"throttle_pct":55.0,"accepted":true,"reject_reason":null}' % (t_ns, ft * 1e6, v, v)),
-                    (ids[ch.MAVLINK_IN.topic], raw_in),
-                    (ids[ch.TELEMETRY.topic], b'{"arrival_mono_ns":%d,"message":"ATTITUDE","vehicle_time_us":%r,"airspeed_m_s":null,"groundspeed_m_s":null,"pitch_rad":%r,"pitch_rate_rad_s":0.0,"roll_rad":0.0,"altitude_m":null,"climb_m_s":null,"throttle_pct":null,"accepted":true,"reject_reason":null}' % (t_ns, ft * 1e6, q)),
-                    (ids[ch.MAVLINK_IN.topic], raw_in),
-                    (ids[ch.SIM_TRUE_STATE.topic], b'{"arrival_mono_ns":%d,"vehicle_time_us":%r,"airspeed_m_s":%r,"pitch_rad":%r,"pitch_rate_rad_s":0.0,"altitude_m":1000.0,"distance_m":null}' % (t_ns, ft * 1e6, v, q)),
-                    (ids[ch.SETPOINT.topic], b'{%s,"airspeed_m_s":%r,"pitch_rad":%r}' % (tick, sp_v, sp_q)),
-                    (ids[ch.COMMAND.topic], b'{%s,"engaged":true,"output":"hil","elevator_rad":%r,"throttle_norm":%r,"elevator_norm":%r,"elevator_pwm_us":null,"throttle_pwm_us":null,"elevator_unlimited_rad":%r,"throttle_unlimited_norm":%r,"elevator_saturated":false,"throttle_saturated":%s}' % (tick, -0.01 * noise[k][2], 0.55 + 0.01 * noise[k][3], -0.03 * noise[k][2], -0.01 * noise[k][2], 0.55 + 0.01 * noise[k][3], b"true" if noise[k][3] > 2.5 else b"false")),
-                    (ids[ch.CONTROLLER_STATE.topic], b'{%s,"error_model":[%r,%r],"x":[%r,%r,%r,%r],"measured_airspeed_m_s":%r,"measured_pitch_rad":%r}' % (tick, (sp_v - v) / 201.0, sp_q - q, noise[k][0], noise[k][1], noise[k][2], noise[k][3], v, q)),
-                    (ids[ch.MAVLINK_OUT.topic], raw_out),
-                    (ids[ch.LOOP_TIMING.topic], b'{%s,"deadline_mono_ns":%d,"wake_mono_ns":%d,"lateness_us":%r,"compute_us":%r,"telemetry_to_command_us":%r,"overruns":0}' % (tick, t_ns, t_ns, 30.0 + abs(noise[k][0]) * 10, 120.0 + abs(noise[k][1]) * 10, 300.0 + abs(noise[k][2]) * 10)),
-                )
-                if k in (0, disturbance_tick):
-                    name, text = ("engage", "engaged") if k == 0 else ("disturbance", "impulse e0 = [0.0025, 0.01]")
-                    payloads += (
-                        (ids[ch.EVENTS.topic], b'{"timestamp":{"sec":%d,"nsec":%d},"level":2,"message":"%s","name":"%s","file":"autopilot/runner.py","line":0}' % (t_ns // 1_000_000_000, t_ns % 1_000_000_000, text.encode(), name.encode())),
-                    )
-                for cid, data in payloads:
-                    head = _MSG.pack(0x05, 22 + len(data), cid, 0, log, log)
-                    index.setdefault(cid, []).append((log, pos))
-                    parts.append(head)
-                    parts.append(data)
-                    pos += len(head) + len(data)
-                    messages += 1
-            raw = b"".join(parts)
-            start, end = wall0 + (mono0 + 100_000_000 + c0 * period_ns - mono0), log
-            chunk = Chunk(compression="zstd", data=compressor.compress(raw), message_start_time=start, message_end_time=end, uncompressed_crc=zlib.crc32(raw), uncompressed_size=len(raw))
-            builder = RecordBuilder()
-            chunk.write(builder)
-            for cid, entries in index.items():
-                MessageIndex(channel_id=cid, records=entries).write(builder)
-            f.write(builder.end())
+        starts = range(0, n_ticks, piece)
+        for data, count in pool.map(_synth_chunks, starts, [min(n_ticks, k + piece) for k in starts], [rate_hz] * len(starts)):
+            f.write(data)
+            messages += count
         tail = RecordBuilder()
         DataEnd(data_section_crc=0).write(tail)
         Footer(summary_start=0, summary_offset_start=0, summary_crc=0).write(tail)
         f.write(tail.end())
         f.write(b"\x89MCAP0\r\n")
     return messages
+
+
+_WALL0, _MONO0 = 1_797_000_000_000_000_000, 1_000_000_000
+_INDEX = struct.Struct("<BQHI")  # message index record: opcode, length, channel id, entries' bytes
+
+
+def _synth_chunks(k0: int, k1: int, rate_hz: float) -> tuple[bytes, int]:
+    """Chunk and message index records of ticks ``k0 .. k1 - 1`` (one chunk per second), and their message count."""
+    import zlib
+
+    import zstandard
+    from mcap.data_stream import RecordBuilder
+    from mcap.records import Chunk
+
+    ids = {c.topic: n + 1 for n, c in enumerate(ch.ALL_CHANNELS)}
+    compressor = zstandard.ZstdCompressor()
+    period_ns = int(1e9 / rate_hz)
+    per_chunk = int(rate_hz)
+    noise = np.random.default_rng([0, k0]).normal(0.0, 1.0, size=(k1 - k0, 4)).tolist()  # Python floats: %r gives plain JSON
+    raw_in, raw_out = bytes(range(40)), bytes(range(50))
+    disturbance_tick = round(DISTURBANCE_AT_S * rate_hz)
+    messages = 0
+    records: list[bytes] = []
+    for c0 in range(k0, k1, per_chunk):
+        parts: list[bytes] = []
+        index: dict[int, list[tuple[int, int]]] = {}
+        pos = 0
+        for k in range(c0, min(k1, c0 + per_chunk)):
+            t_ns = _MONO0 + 100_000_000 + k * period_ns
+            log = _WALL0 + (t_ns - _MONO0)
+            ft = k / rate_hz
+            sp_v = 201.0 + (4.0 if (k // 3000) % 2 else 0.0)
+            sp_q = 0.04 + (0.05 if (k // 2000) % 2 else 0.0)
+            n0, n1, n2, n3 = noise[k - k0]
+            v = sp_v + 0.05 * n0
+            q = sp_q + 0.001 * n1
+            tick = b'"tick":%d,"tick_mono_ns":%d,"flight_time_s":%r' % (k, t_ns, ft)
+            payloads = (
+                (ids[ch.MAVLINK_IN.topic], raw_in),
+                (ids[ch.TELEMETRY.topic], b'{"arrival_mono_ns":%d,"message":"VFR_HUD","vehicle_time_us":%r,"airspeed_m_s":%r,"groundspeed_m_s":%r,"pitch_rad":null,"pitch_rate_rad_s":null,"roll_rad":null,"altitude_m":1000.0,"climb_m_s":0.0,"throttle_pct":55.0,"accepted":true,"reject_reason":null}' % (t_ns, ft * 1e6, v, v)),
+                (ids[ch.MAVLINK_IN.topic], raw_in),
+                (ids[ch.TELEMETRY.topic], b'{"arrival_mono_ns":%d,"message":"ATTITUDE","vehicle_time_us":%r,"airspeed_m_s":null,"groundspeed_m_s":null,"pitch_rad":%r,"pitch_rate_rad_s":0.0,"roll_rad":0.0,"altitude_m":null,"climb_m_s":null,"throttle_pct":null,"accepted":true,"reject_reason":null}' % (t_ns, ft * 1e6, q)),
+                (ids[ch.MAVLINK_IN.topic], raw_in),
+                (ids[ch.SIM_TRUE_STATE.topic], b'{"arrival_mono_ns":%d,"vehicle_time_us":%r,"airspeed_m_s":%r,"pitch_rad":%r,"pitch_rate_rad_s":0.0,"altitude_m":1000.0,"distance_m":null}' % (t_ns, ft * 1e6, v, q)),
+                (ids[ch.SETPOINT.topic], b'{%s,"airspeed_m_s":%r,"pitch_rad":%r}' % (tick, sp_v, sp_q)),
+                (ids[ch.COMMAND.topic], b'{%s,"engaged":true,"output":"hil","elevator_rad":%r,"throttle_norm":%r,"elevator_norm":%r,"elevator_pwm_us":null,"throttle_pwm_us":null,"elevator_unlimited_rad":%r,"throttle_unlimited_norm":%r,"elevator_saturated":false,"throttle_saturated":%s}' % (tick, -0.01 * n2, 0.55 + 0.01 * n3, -0.03 * n2, -0.01 * n2, 0.55 + 0.01 * n3, b"true" if n3 > 2.5 else b"false")),
+                (ids[ch.CONTROLLER_STATE.topic], b'{%s,"error_model":[%r,%r],"x":[%r,%r,%r,%r],"measured_airspeed_m_s":%r,"measured_pitch_rad":%r}' % (tick, (sp_v - v) / 201.0, sp_q - q, n0, n1, n2, n3, v, q)),
+                (ids[ch.MAVLINK_OUT.topic], raw_out),
+                (ids[ch.LOOP_TIMING.topic], b'{%s,"deadline_mono_ns":%d,"wake_mono_ns":%d,"lateness_us":%r,"compute_us":%r,"telemetry_to_command_us":%r,"overruns":0}' % (tick, t_ns, t_ns, 30.0 + abs(n0) * 10, 120.0 + abs(n1) * 10, 300.0 + abs(n2) * 10)),
+            )
+            if k in (0, disturbance_tick):
+                name, text = ("engage", "engaged") if k == 0 else ("disturbance", "impulse e0 = [0.0025, 0.01]")
+                payloads += (
+                    (ids[ch.EVENTS.topic], b'{"timestamp":{"sec":%d,"nsec":%d},"level":2,"message":"%s","name":"%s","file":"autopilot/runner.py","line":0}' % (t_ns // 1_000_000_000, t_ns % 1_000_000_000, text.encode(), name.encode())),
+                )
+            for cid, data in payloads:
+                head = _MSG.pack(0x05, 22 + len(data), cid, 0, log, log)
+                index.setdefault(cid, []).append((log, pos))
+                parts.append(head)
+                parts.append(data)
+                pos += len(head) + len(data)
+                messages += 1
+        raw = b"".join(parts)
+        start = _WALL0 + 100_000_000 + c0 * period_ns
+        chunk = Chunk(compression="zstd", data=compressor.compress(raw), message_start_time=start, message_end_time=log, uncompressed_crc=zlib.crc32(raw), uncompressed_size=len(raw))
+        builder = RecordBuilder()
+        chunk.write(builder)
+        records.append(builder.end())
+        for cid, entries in index.items():
+            body = np.array(entries, dtype="<u8").tobytes()
+            records.append(_INDEX.pack(0x07, 6 + len(body), cid, len(body)) + body)
+    return b"".join(records), messages
 
 
 def bench_analyze_hour(seconds: float, *, repeat: int = 1) -> dict[str, float]:
@@ -312,13 +337,11 @@ def bench_analyze_hour(seconds: float, *, repeat: int = 1) -> dict[str, float]:
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="shorter runs (the hour becomes 6 minutes, scaled)")
+    parser.add_argument("--quick", action="store_true", help="shorter recording and file-size runs (analyze always reads a full hour)")
     parser.add_argument("--only", choices=("all", "recording", "size", "analyze"), default="all", help="run one part only")
     parser.add_argument("--repeat", type=int, default=1, metavar="N", help="analyze: runs to take the median of (default 1)")
     args = parser.parse_args()
     loop_s = 5.0 if args.quick else 20.0
-    hour_s = 360.0 if args.quick else 3600.0
-    scale = 3600.0 / hour_s  # --quick: scaled from 6 minutes, start-up included (pessimistic)
 
     rows: list[tuple[str, str, str, bool | None]] = []
     if args.only in ("all", "recording"):
@@ -327,16 +350,15 @@ def main() -> int:
         size = bench_file_size(20.0 if args.quick else 60.0)
         rows.append(("file size per hour at 100 Hz", f"{size['mib_per_hour']:.0f} MiB", "", None))
     if args.only in ("all", "analyze"):
-        hour = bench_analyze_hour(hour_s, repeat=max(1, args.repeat))
-        cli_hour_s, analyze_hour_s = hour["cli_s"] * scale, hour["analyze_s"] * scale
+        hour = bench_analyze_hour(3600.0, repeat=max(1, args.repeat))
         spread = f"{args.repeat} runs" if args.repeat > 1 else "1 run"
         rows += [
-            (f"`autopilot analyze` on a one-hour 100 Hz run ({hour['messages'] * scale / 1e6:.1f} M messages, {hour['mib'] * scale:.0f} MiB), wall, median of {spread}", f"{cli_hour_s:.2f} s", f"< {GOAL_ANALYZE_HOUR_S:.0f} s", cli_hour_s < GOAL_ANALYZE_HOUR_S),
-            ("  wall min / max", f"{hour['cli_min_s'] * scale:.2f} / {hour['cli_max_s'] * scale:.2f} s", "", None),
-            ("  open_run + analyze_run in-process (imports warm), median", f"{analyze_hour_s:.2f} s", f"< {GOAL_ANALYZE_HOUR_S:.0f} s", analyze_hour_s < GOAL_ANALYZE_HOUR_S),
-            ("  in-process min / max", f"{hour['analyze_min_s'] * scale:.2f} / {hour['analyze_max_s'] * scale:.2f} s", "", None),
-            ("  (synthesizing that hour)", f"{hour['synth_s'] * scale:.1f} s", "", None),
-            ("  (start-up: `autopilot analyze` of the 30 s sample run, wall, median, not scaled)", f"{hour['start_up_s']:.2f} s", "", None),
+            (f"`autopilot analyze` on a one-hour 100 Hz run ({hour['messages'] / 1e6:.1f} M messages, {hour['mib']:.0f} MiB), wall, median of {spread}", f"{hour['cli_s']:.2f} s", f"< {GOAL_ANALYZE_HOUR_S:.0f} s", hour["cli_s"] < GOAL_ANALYZE_HOUR_S),
+            ("  wall min / max", f"{hour['cli_min_s']:.2f} / {hour['cli_max_s']:.2f} s", "", None),
+            ("  open_run + analyze_run in-process (imports warm), median", f"{hour['analyze_s']:.2f} s", f"< {GOAL_ANALYZE_HOUR_S:.0f} s", hour["analyze_s"] < GOAL_ANALYZE_HOUR_S),
+            ("  in-process min / max", f"{hour['analyze_min_s']:.2f} / {hour['analyze_max_s']:.2f} s", "", None),
+            ("  start-up: `autopilot analyze` of the 30 s sample run, wall, median", f"{hour['start_up_s']:.2f} s", "", None),
+            ("  (synthesizing that hour)", f"{hour['synth_s']:.1f} s", "", None),
         ]
     width = max(len(r[0]) for r in rows)
     print(f"{'measure':<{width}}  {'value':>22}  {'goal':>8}  ok")
@@ -344,8 +366,6 @@ def main() -> int:
         mark = "" if ok is None else ("yes" if ok else "MISS")
         print(f"{name:<{width}}  {value:>22}  {goal:>8}  {mark}")
     print(f"(load average {' '.join(f'{x:.2f}' for x in os.getloadavg())})")
-    if args.quick:
-        print("(--quick: the hour was 6 minutes, scaled linearly, interpreter start-up included x10)")
     return 0
 
 

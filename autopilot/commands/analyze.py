@@ -1,8 +1,16 @@
-"""``autopilot analyze``: judge a run against its design: step metrics, saturation, failsafes, loop timing."""
+"""``autopilot analyze``: judge a run against its design: step metrics, saturation, failsafes, loop timing.
+
+OpenBLAS runs on one thread here unless ``OPENBLAS_NUM_THREADS`` says
+otherwise: the prediction's matrix products are tall and thin (an hour is
+``(360000, 12) x (12, 12)``), where OpenBLAS's threads cost more than they
+bring on a shared 2-core machine (measured: 0.15-0.3 s of the 2-3 s an hour
+takes); the results are the same.
+"""
 
 from __future__ import annotations
 
 import argparse
+import os
 
 HELP = "Judge a run against its design: step metrics, saturation, failsafes, loop timing."
 
@@ -14,6 +22,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # read when numpy is first imported, just below
     import json
 
     from logs.analyze_run import analyze_run
