@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import numpy as np
@@ -26,10 +27,22 @@ def forks(monkeypatch: pytest.MonkeyPatch) -> list[tuple[int, int]]:
 
     def counting(work, lo, hi):  # noqa: ANN001, ANN202 - same signature as the original
         ranges.append((lo, hi))
-        return original(work, lo, hi)
+        pid, fd = original(work, lo, hi)
+        PIDS.append(pid)
+        return pid, fd
 
     monkeypatch.setattr(reader, "_fork_worker", counting)
+    PIDS.clear()
     return ranges
+
+
+PIDS: list[int] = []  # the children forked in the current test
+
+
+def _assert_all_reaped() -> None:
+    for pid in PIDS:
+        with pytest.raises(ChildProcessError):  # already waited for: no zombie, nothing left running
+            os.waitpid(pid, os.WNOHANG)
 
 
 def _assert_same(a: dict[str, dict[str, np.ndarray]], b: dict[str, dict[str, np.ndarray]]) -> None:
@@ -53,6 +66,7 @@ def test_forked_workers_give_the_same_arrays(forks: list[tuple[int, int]], worke
     together = run.arrays_many(run.topics, workers=workers)
     assert len(forks) == workers - 1 and forks[-1][1] == len(run._scan.chunks)
     _assert_same(alone, together)
+    _assert_all_reaped()
     assert len(together[channels.SETPOINT.topic]["tick"]) == run.counts[channels.SETPOINT.topic]
 
 
@@ -77,6 +91,20 @@ def test_a_damaged_chunk_in_a_childs_share_raises_the_same_error(tmp_path: Path,
         damaged.arrays_many(damaged.topics, workers=2)
     assert forks and str(together.value) == str(alone.value)
     assert f"chunk at byte {last.offset}" in str(alone.value)
+
+
+def test_a_damaged_chunk_in_this_processs_share_stops_the_children(tmp_path: Path, forks: list[tuple[int, int]]) -> None:
+    run = open_run(SAMPLE)
+    first = run._scan.chunks[0]
+    data = bytearray(SAMPLE.read_bytes())
+    data[first.body_offset + first.body_size // 2] ^= 0xFF
+    bad = tmp_path / "corrupt.mcap"
+    bad.write_bytes(bytes(data))
+    damaged = open_run(bad)
+    with pytest.raises(LogFormatError, match=f"chunk at byte {first.offset}"):
+        damaged.arrays_many(damaged.topics, workers=3)
+    assert len(forks) == 2
+    _assert_all_reaped()
 
 
 def test_split_evenly_covers_every_chunk_once() -> None:
