@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import sys
 
 HELP = "Judge a run against its design: step metrics, saturation, failsafes, loop timing."
 
@@ -22,7 +23,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # read when numpy is first imported, just below
+    if "numpy" not in sys.modules:  # read when numpy is first imported, just below; else it would change nothing
+        os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     import json
 
     from logs.analyze_run import analyze_run
