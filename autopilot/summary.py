@@ -6,7 +6,8 @@ actuator peaks and time saturated, loop-timing percentiles), computed here
 from the flight's in-memory series, so the table is there even without a
 run log and agrees with ``analyze`` on the log.
 
-The prediction is ``design.prediction.simulate_sampled_loop``: the
+The prediction is ``design.prediction.sampled_loop_outputs`` (the sampled
+loop of ``simulate_sampled_loop`` by a prefix scan, equal to rounding): the
 controller file's own discrete controller on its own plant model, fed the
 flown setpoints, with the scenario's impulse disturbances added as the output
 disturbance the design assumes, ``w_i = L⁻¹[t_i/ψ_i] e0_i`` (paper (3), with
@@ -80,30 +81,21 @@ def flight_arrays(result: FlightResult) -> dict[str, dict[str, np.ndarray]]:
 
 
 def disturbance_model(controller: Any, scenario: Scenario, t_s: np.ndarray, *, sent: bool) -> np.ndarray:
-    """Output disturbance ``w`` (model units, ``(N, m)``) of the scenario's impulses at ticks ``t_s``."""
-    from scipy import signal
+    """Output disturbance ``w`` (model units, ``(N, m)``) of the scenario's impulses at ticks ``t_s``.
 
-    m = len(controller.inputs)
-    w = np.zeros((len(t_s), m))
+    ``design.prediction.impulse_output_disturbance``: paper (3) on the tick
+    grid from a few matrix exponentials (not one per tick).
+    """
+    from design.prediction import impulse_output_disturbance
+
     if not sent or not scenario.disturbances:
-        return w
-    from scipy.linalg import expm
-
-    channels = controller.document["design"]["channels"]
-    for disturbance in scenario.disturbances:
-        k0 = int(np.searchsorted(t_s, disturbance.at_s - 1e-9))
-        for i in range(m):
-            if disturbance.e0[i] == 0.0 or k0 + 1 >= len(t_s):
-                continue
-            A, B, C, _ = signal.tf2ss(channels[i]["t"], channels[i]["psi"])
-            response = [float(C[0] @ expm(A * tau) @ B[:, 0]) for tau in t_s[k0 + 1:] - t_s[k0]]
-            w[k0 + 1:, i] += disturbance.e0[i] * np.array(response)
-    return w
+        return np.zeros((len(t_s), len(controller.inputs)))
+    return impulse_output_disturbance(controller, [(d.at_s, d.e0) for d in scenario.disturbances], t_s)
 
 
 def predicted(controller: Any, scenario: Scenario, result: FlightResult, *, disturbances_sent: bool) -> tuple[np.ndarray, str]:
     """The design-predicted outputs (engineering units, ``(N, 2)``) for the flown setpoints."""
-    from design.prediction import simulate_sampled_loop
+    from design.prediction import sampled_loop_outputs
 
     s = result.series
     t = np.asarray(s.flight_time_s, dtype=float)
@@ -111,11 +103,11 @@ def predicted(controller: Any, scenario: Scenario, result: FlightResult, *, dist
     trim = np.array([sig.trim for sig in controller.inputs])
     scale = np.array([sig.per_model_unit for sig in controller.inputs])
     w = disturbance_model(controller, scenario, t, sent=disturbances_sent)
-    response = simulate_sampled_loop(controller, (sp - trim) / scale, output_disturbance_model=w)
+    y_model = sampled_loop_outputs(controller, (sp - trim) / scale, output_disturbance_model=w)
     note = f"design.prediction of controller {controller.sha256[:12]} at {controller.rate_hz:g} Hz"
     if disturbances_sent and scenario.disturbances:
         note += ", impulse disturbances through the design's t_i/psi_i"
-    return trim + scale * response.y_model, note
+    return trim + scale * y_model, note
 
 
 def coupling(

@@ -534,12 +534,12 @@ def design_predictor(controller: ControllerFile) -> Predictor:
     """The design-predicted airspeed and pitch for the setpoints flown.
 
     Setpoints become model units, ``r = (setpoint - trim) / per_model_unit``
-    per controller input; ``design.prediction.simulate_sampled_loop`` runs the
-    sampled loop (plant and controller from trim, zero state, one row per
+    per controller input; ``design.prediction.sampled_loop_outputs`` runs the
+    sampled loop by a prefix scan (plant and controller from trim, zero state, one row per
     tick at the controller's rate, no limits); its outputs go back to
     engineering units, ``trim + per_model_unit * y``.
     """
-    from design.prediction import simulate_sampled_loop
+    from design.prediction import sampled_loop_outputs
 
     names = [signal.name for signal in controller.inputs]
     if names != ["airspeed", "pitch"]:
@@ -552,8 +552,7 @@ def design_predictor(controller: ControllerFile) -> Predictor:
     ) -> tuple[np.ndarray, np.ndarray]:
         del flight_time_s  # one row per tick: the sampled loop's own clock
         setpoints = np.column_stack([airspeed_m_s, pitch_rad])
-        response = simulate_sampled_loop(controller, (setpoints - trim) / scale)
-        outputs = trim + scale * response.y_model
+        outputs = trim + scale * sampled_loop_outputs(controller, (setpoints - trim) / scale)
         return outputs[:, 0], outputs[:, 1]
 
     return predict

@@ -124,7 +124,8 @@ def test_design_prediction_is_the_sampled_loop_on_the_flown_setpoints(live, conv
         for entity, j in ((lay.AIRSPEED_PREDICTED, 0), (lay.PITCH_PREDICTED, 1)):
             times, values = scalars(columns, entity)
             assert_allclose(times, setpoint["flight_time_s"], rtol=0, atol=TIME_ATOL_S)
-            assert_array_equal(values, expected[:, j])
+            # the view uses the prefix scan (design.prediction.sampled_loop_outputs): the tick loop's sums in another order
+            assert_allclose(values, expected[:, j], rtol=1e-13, atol=0)
 
 
 def test_simulator_truth_and_reported_throttle_are_placed_by_arrival(live, run):
