@@ -1,7 +1,9 @@
 """What ``autopilot log info`` says about a run: a JSON-ready dict and its text form.
 
 ``run_info(run)`` checks every chunk (decompress and CRC, ``Run.verify``),
-then gathers duration (log clock), ticks and flight time, channels with counts and rates, the
+then gathers duration (log clock), ticks and flight time, channels with counts and rates (per
+second of the log clock, which is wall time, and per second of flight: in lockstep the two differ by
+the speed-up), the
 recorder's drops, finished-or-recovered, attachments, and the controller's
 hash (the ``sha256`` of the attached controller file, else the ``run``
 metadata's ``controller_sha256``). ``format_info`` renders it for people.
@@ -72,6 +74,7 @@ def run_info(run: Run) -> dict[str, Any]:
                 "encoding": c.message_encoding,
                 "count": c.count,
                 "rate_hz": round(c.rate_hz, 3),
+                "per_flight_s": round(c.count / flight_time_s, 3) if flight_time_s else None,
             }
             for c in run.channels
         ],
@@ -100,11 +103,12 @@ def format_info(info: dict[str, Any]) -> str:
         f"messages        {info['messages']} (recorder: {info['records_written']} written, "
         f"{info['dropped']} dropped, {info['failed']} failed)",
         "",
-        f"{'topic':<20} {'schema':<32} {'count':>9} {'rate Hz':>9}",
+        f"{'topic':<20} {'schema':<32} {'count':>9} {'log-clock Hz':>13} {'per flight s':>13}",
     ]
     for c in info["channels"]:
         schema = c["schema"] or f"(raw {c['encoding']})"
-        lines.append(f"{c['topic']:<20} {schema:<32} {c['count']:>9} {c['rate_hz']:>9.2f}")
+        per_flight = "-" if c.get("per_flight_s") is None else f"{c['per_flight_s']:.2f}"
+        lines.append(f"{c['topic']:<20} {schema:<32} {c['count']:>9} {c['rate_hz']:>13.2f} {per_flight:>13}")
     lines.append("")
     lines.append("attachments     " + (", ".join(f"{a['name']} ({a['size_bytes']} B)" for a in info["attachments"]) or "none"))
     return "\n".join(lines)
