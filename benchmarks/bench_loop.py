@@ -30,8 +30,12 @@ the next tick, up to one period).
 
 Then lockstep with logging on (a real MCAP file): simulated seconds per
 wall-clock second at 50 and 100 Hz, and frame-to-command latency (arrival of
-the frame's HIL_STATE_QUATERNION to the answer sent), which is where the
-300 µs goal applies: the loop's own processing, without the sampling wait.
+the frame's HIL_STATE_QUATERNION to the answer sent): the loop's own
+processing, without the sampling wait. The 300 µs telemetry-to-command goal
+is judged both ways: in real time it includes the wait for the next deadline
+(the simulator's telemetry is not phase-locked to the loop, and its send
+times scatter by 0.3-0.7 ms on this VM), so it is missed there by design of
+a fixed-rate loop; in lockstep it is the loop's processing alone.
 """
 
 from __future__ import annotations
@@ -335,9 +339,11 @@ def main() -> int:
              max(abs(r["rate_error_pct"]) for r in ours.values()), 0.01),
             (f"{label} no overruns at 100 Hz", ours[100.0]["overruns"], 0),
             (f"{label} CPU < 10 % of one core at 100 Hz", ours[100.0]["cpu_pct"], 10.0),
+            (f"{label} telemetry-to-command p99 < 300 µs at 100 Hz (incl. the wait for the deadline)",
+             ours[100.0]["t2c_p99_us"], 300.0),
         ]
     goals += [
-        ("[lockstep] frame-to-command p99 < 300 µs at 100 Hz", lock100["f2c_p99_us"], 300.0),
+        ("[lockstep] frame-to-command p99 < 300 µs at 100 Hz (the loop's own processing)", lock100["f2c_p99_us"], 300.0),
     ]
     at_least = [("[lockstep] >= 40x real time at 100 Hz, logging on", lock100["realtime_factor"], 40.0)]
     print("\nGoals (each real-time goal judged for each config, labelled with the policy its rows ran under):\n")
