@@ -44,6 +44,7 @@ Real-time keys (README, "The loop"; :mod:`autopilot.scheduler`)::
     spin_adaptive = true                # learn the spin margin (spin_us until then)
     spin_max_us = 300.0                 # the learned margin's cap (and at most a fifth of the period)
     cpu_dma_latency_us = 0              # hold the machine's CPU idle wake-up latency (root; default: leave it)
+    align_to_telemetry = true           # once, put the deadlines just after the telemetry's arrival phase
 """
 
 from __future__ import annotations
@@ -205,7 +206,10 @@ class FlyConfig:
     wake than this (machine-wide, costs power; off by default). The spin
     margin starts at ``spin_us`` and, with ``spin_adaptive``, follows the
     measured sleep overshoot (:class:`autopilot.scheduler.SpinMargin`), at
-    most ``spin_max_us`` and a fifth of the period.
+    most ``spin_max_us`` and a fifth of the period. ``align_to_telemetry``:
+    once, after 1.5 s, delay the deadline grid to just after the telemetry's
+    arrival phase (:class:`autopilot.scheduler.PhaseAligner`), so a sample
+    waits ~0.1 ms plus its scatter for its tick instead of up to a period.
     """
 
     connect: str | None = None
@@ -243,6 +247,7 @@ class FlyConfig:
     spin_adaptive: bool = True
     spin_max_us: float = 300.0
     cpu_dma_latency_us: int | None = None
+    align_to_telemetry: bool = True
     controller_sha256: str | None = None
     signing_key: str | None = None
     signing_link_id: int = 0
@@ -297,6 +302,7 @@ class FlyConfig:
                 raise _fail("cpu_affinity", cpus, "a non-empty list of distinct CPU numbers >= 0")
             object.__setattr__(self, "cpu_affinity", tuple(cpus))
         _check_bool("spin_adaptive", self.spin_adaptive)
+        _check_bool("align_to_telemetry", self.align_to_telemetry)
         _check_number("spin_max_us", self.spin_max_us, 0.0, 5000.0, open_lo=True)
         if self.cpu_dma_latency_us is not None:
             _check_int("cpu_dma_latency_us", self.cpu_dma_latency_us, 0, CPU_DMA_LATENCY_MAX_US)

@@ -39,7 +39,14 @@ from pymavlink.dialects.v20 import common as mavlink
 from autopilot.bridge import Bridge, TickOutput
 from autopilot.errors import LinkError
 from autopilot.recording import Recorder
-from autopilot.scheduler import LEVEL_INFO, enter_realtime, loop_deadlines, realtime_request
+from autopilot.scheduler import (
+    LEVEL_INFO,
+    LEVEL_WARNING,
+    enter_realtime,
+    loop_deadlines,
+    realtime_request,
+    telemetry_aligner,
+)
 
 TOPIC_IN = "/mavlink/in"
 TOPIC_OUT = "/mavlink/out"
@@ -194,7 +201,10 @@ class FlightResult:
     """What a flight did: ticks, timing, why it ended, the series.
 
     ``achieved_rate_hz`` is ticks per second of the monotonic clock between
-    the first and last tick (in lockstep, frames flown per wall-clock second).
+    the first and last tick (in lockstep, frames flown per wall-clock second);
+    in real time with ``align_to_telemetry``, from ``aligned_at_tick`` (the
+    first tick on the delayed grid, see :class:`~autopilot.scheduler.PhaseAligner`)
+    to the last, since the one delay is a deliberate phase step, not drift.
     """
 
     ticks: int
@@ -205,6 +215,7 @@ class FlightResult:
     ended: str
     series: FlightSeries
     lockstep: bool
+    aligned_at_tick: int | None = None
 
 
 def _hello_encoder(bridge: Bridge) -> Any:
@@ -337,7 +348,7 @@ def fly(
     series = FlightSeries(min(math.ceil(duration_s * cfg.rate_hz) + 2, max_series_ticks))
     ended = "duration"
     wall_start = clock()
-    state = {"ticks": 0, "overruns": 0, "flight_time_s": 0.0}
+    state: dict[str, Any] = {"ticks": 0, "overruns": 0, "flight_time_s": 0.0, "aligned_at_tick": None}
     try:
         wait_for_vehicle(io, cfg.heartbeat_wait_s, stop)
         wall_start = clock()
@@ -358,6 +369,9 @@ def fly(
     wall_s = (clock() - wall_start) / 1e9
     ticks = state["ticks"]
     tick_ns = series.tick_mono_ns
+    aligned = state["aligned_at_tick"]
+    if aligned is not None and ticks == len(tick_ns) and aligned < len(tick_ns) - 1:
+        tick_ns = tick_ns[aligned:]
     span_ns = int(tick_ns[-1] - tick_ns[0]) if len(tick_ns) > 1 else 0
     rate = (len(tick_ns) - 1) * 1e9 / span_ns if span_ns > 0 else math.nan
     return FlightResult(
@@ -369,6 +383,7 @@ def fly(
         ended=ended,
         series=series,
         lockstep=cfg.lockstep,
+        aligned_at_tick=aligned,
     )
 
 
@@ -412,6 +427,7 @@ def _realtime_loop(
             note(level, message)
         deadlines = loop_deadlines(cfg, clock)
         deadlines.start(clock() + cfg.period_ns)
+        aligner = telemetry_aligner(cfg) if cfg.align_to_telemetry else None
         duration_ns = round(duration_s * _NS_PER_S)
         while not stop:
             offset_ns = deadlines.index * deadlines.period_ns
@@ -426,6 +442,10 @@ def _realtime_loop(
             _finish_tick(io, series, out, deadline, wake, sent, deadlines.overruns, on_tick)
             state["ticks"] += 1
             state["flight_time_s"] = out.flight_time_s
+            if aligner is not None and (delay_ns := aligner.observe(deadline, out.telemetry_arrival_mono_ns)) is not None:
+                deadlines.delay(delay_ns)
+                state["aligned_at_tick"] = aligner.aligned_at_tick
+                note(LEVEL_INFO if delay_ns or not aligner.reason else LEVEL_WARNING, aligner.describe())
             deadlines.advance()
             state["overruns"] = deadlines.overruns
         if deadlines.margin is not None:

@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import ctypes
 import gzip
+import math
 import os
 import platform
 import resource
@@ -233,6 +234,10 @@ class DeadlineClock:
     def deadline_ns(self) -> int:
         return self.start_ns + self.index * self.period_ns
 
+    def delay(self, delay_ns: int) -> None:
+        """Move the whole grid later by ``delay_ns`` (the next interval is that much longer)."""
+        self.start_ns += int(delay_ns)
+
     def wait(self, sleep: Callable[[float], None]) -> int:
         """Wait for the current deadline; return the wake-up instant.
 
@@ -273,6 +278,103 @@ class DeadlineClock:
             self.index += missed
             self.overruns += missed
         return missed
+
+
+class PhaseAligner:
+    """Once, delay the deadline grid to just after the telemetry's arrival phase.
+
+    A vehicle that streams its telemetry at the loop rate sends each sample at
+    a fixed phase of its own clock; a loop on another grid waits, on every
+    tick, from the sample's arrival to its next deadline. Against the
+    built-in simulator that wait is nearly a whole period (its stream restarts
+    when the loop's ``SET_MESSAGE_INTERVAL`` arrives, just after a tick).
+
+    :meth:`observe` takes each tick's deadline and the arrival of the freshest
+    measurement it used. From tick ``settle_ticks`` on it collects the phase
+    of each new arrival after the grid, ``p = (arrival - deadline) mod
+    period``; with ``samples`` of them it takes their circular mean ``μ`` and
+    the ``quantile`` of their signed scatter ``e`` about it, and returns the
+    one delay ``δ = (μ + q(e) + guard_ns) mod period`` (in ``[0, period)``)
+    that puts the deadlines ``guard_ns`` after all but the latest
+    ``1 - quantile`` of the samples. After that it returns ``None`` for ever.
+    When ``q(|e|) + guard_ns`` exceeds a quarter of the period the stream has
+    no stable phase (another rate, or too much scatter): the delay is 0 and
+    :attr:`reason` says why.
+
+    One interval of the loop is then ``δ`` longer; the grid is fixed again
+    from there (no drift): an achieved rate is to be measured from
+    :attr:`aligned_at_tick` on.
+    """
+
+    __slots__ = ("period_ns", "settle_ticks", "samples", "quantile", "guard_ns", "_phases", "_last_arrival",
+                 "_ticks", "done", "aligned_at_tick", "delay_ns", "scatter_ns", "reason")
+
+    def __init__(
+        self, period_ns: int, *, settle_ticks: int, samples: int, quantile: float = 0.99, guard_ns: int = 100_000
+    ) -> None:
+        if period_ns <= 0 or settle_ticks < 0 or samples < 4 or not 0.5 <= quantile < 1.0 or guard_ns < 0:
+            raise AutopilotError(
+                f"phase aligner: period_ns {period_ns} > 0, settle_ticks {settle_ticks} >= 0, samples {samples} >= 4, "
+                f"quantile {quantile} in [0.5, 1), guard_ns {guard_ns} >= 0 required"
+            )
+        self.period_ns = int(period_ns)
+        self.settle_ticks = int(settle_ticks)
+        self.samples = int(samples)
+        self.quantile = float(quantile)
+        self.guard_ns = int(guard_ns)
+        self._phases: list[int] = []
+        self._last_arrival: int | None = None
+        self._ticks = 0
+        self.done = False
+        self.aligned_at_tick: int | None = None
+        self.delay_ns = 0
+        self.scatter_ns = 0
+        self.reason = ""
+
+    def observe(self, deadline_ns: int, arrival_ns: int | None) -> int | None:
+        """Note one tick; the grid's delay in ns once (``None`` before and after)."""
+        tick = self._ticks
+        self._ticks += 1
+        if self.done:
+            return None
+        if tick >= self.settle_ticks and arrival_ns is not None and arrival_ns != self._last_arrival:
+            self._phases.append((arrival_ns - deadline_ns) % self.period_ns)
+        self._last_arrival = arrival_ns
+        if len(self._phases) < self.samples:
+            return None
+        self.done = True
+        self.aligned_at_tick = tick + 1
+        period = self.period_ns
+        angles = [2.0 * math.pi * p / period for p in self._phases]
+        mean = math.atan2(sum(map(math.sin, angles)), sum(map(math.cos, angles))) % (2.0 * math.pi)
+        mean_ns = mean / (2.0 * math.pi) * period
+        scatter = sorted(((p - mean_ns + period / 2) % period) - period / 2 for p in self._phases)
+        late_ns = scatter[min(len(scatter) - 1, int(self.quantile * len(scatter)))]
+        spread_ns = max(abs(scatter[0]), abs(late_ns))
+        self.scatter_ns = int(round(spread_ns))
+        if spread_ns + self.guard_ns > period / 4:
+            self.reason = (
+                f"telemetry phase not stable enough to align to (scatter {spread_ns / 1e3:.0f} µs + guard "
+                f"{self.guard_ns / 1e3:.0f} µs > a quarter period {period / 4e3:.0f} µs)"
+            )
+            return 0
+        self.delay_ns = int(round(mean_ns + late_ns + self.guard_ns)) % period
+        return self.delay_ns
+
+    def describe(self) -> str:
+        """One line for the run's events."""
+        if self.reason:
+            return f"tick grid not aligned to the telemetry: {self.reason}"
+        return (
+            f"tick grid aligned to the telemetry at tick {self.aligned_at_tick}: deadlines {self.delay_ns / 1e3:.0f} µs "
+            f"later, {self.guard_ns / 1e3:.0f} µs after the {self.quantile:.0%} arrival (scatter {self.scatter_ns / 1e3:.0f} µs)"
+        )
+
+
+def telemetry_aligner(config: Any) -> PhaseAligner:
+    """The :class:`PhaseAligner` of a ``FlyConfig``: settle 1 s (the stream at the loop rate), then 0.5 s of samples."""
+    rate = config.rate_hz
+    return PhaseAligner(config.period_ns, settle_ticks=round(rate), samples=max(16, round(rate / 2)))
 
 
 def enable_sched_fifo(priority: int) -> None:

@@ -26,16 +26,21 @@ from the first tick to the last, no recorder; the one-off start of a flight,
 waiting for the vehicle and locking memory, about 20 ms, is not in it), and
 telemetry-to-command latency p50/p99 (arrival of the freshest measurement
 the tick used to the command sent; in real time this includes the wait for
-the next tick, up to one period).
+the next tick, up to one period). This loop aligns its deadline grid once to
+the telemetry's arrival phase, 1.5 s into the flight (``align_to_telemetry``,
+:class:`autopilot.scheduler.PhaseAligner`): that one step of up to a period
+is deliberate, so its achieved rate and telemetry-to-command figures are
+taken from the first tick on the aligned grid; lateness, overruns and CPU
+cover the whole run.
 
 Then lockstep with logging on (a real MCAP file): simulated seconds per
 wall-clock second at 50 and 100 Hz, and frame-to-command latency (arrival of
 the frame's HIL_STATE_QUATERNION to the answer sent): the loop's own
 processing, without the sampling wait. The 300 µs telemetry-to-command goal
 is judged both ways: in real time it includes the wait for the next deadline
-(the simulator's telemetry is not phase-locked to the loop, and its send
-times scatter by 0.3-0.7 ms on this VM), so it is missed there by design of
-a fixed-rate loop; in lockstep it is the loop's processing alone.
+(after the grid is aligned to the telemetry, what remains is the
+simulator's send-time scatter, 0.3-0.7 ms on this VM); in lockstep it is
+the loop's processing alone.
 """
 
 from __future__ import annotations
@@ -157,10 +162,13 @@ def run_this_loop(
     s = result.series
     ticks = np.asarray(s.tick_mono_ns, dtype=np.int64)
     cpu_s, wall_s = tick_cpu.cpu_and_wall_s()
+    # rate and telemetry-to-command from the first tick on the aligned grid (the one deliberate phase step excluded)
+    steady = result.aligned_at_tick or 0
     row = _row(
         "this loop", rate_hz, np.asarray(s.lateness_us), ticks, result.overruns, cpu_s, wall_s,
-        np.asarray(s.telemetry_to_command_us),
+        np.asarray(s.telemetry_to_command_us)[steady:], rate_ticks_ns=ticks[steady:],
     )
+    row["aligned_at_tick"] = steady
     row["policy"] = tick_cpu.policy
     row["config"] = f"sched_policy={sched_policy}" + ("" if cpu_dma_latency_us is None else f",dma={cpu_dma_latency_us}")
     row["settings"] = "; ".join(e[3] for e in s.events if e[1] == "realtime" and not e[3].startswith("spin margin"))
@@ -211,9 +219,10 @@ def run_naive_loop(controller, rate_hz: float, duration_s: float) -> dict[str, f
     return row
 
 
-def _row(name, rate_hz, lateness_us, ticks_ns, overruns, cpu_s, wall_s, t2c_us) -> dict[str, float]:
-    span_s = (ticks_ns[-1] - ticks_ns[0]) / 1e9
-    achieved = (len(ticks_ns) - 1) / span_s
+def _row(name, rate_hz, lateness_us, ticks_ns, overruns, cpu_s, wall_s, t2c_us, rate_ticks_ns=None) -> dict[str, float]:
+    rate_ticks_ns = ticks_ns if rate_ticks_ns is None else rate_ticks_ns
+    span_s = (rate_ticks_ns[-1] - rate_ticks_ns[0]) / 1e9
+    achieved = (len(rate_ticks_ns) - 1) / span_s
     return {
         "loop": name,
         "rate_hz": rate_hz,
@@ -310,6 +319,8 @@ def main() -> int:
         )
     print("(µs; lateness of this loop is wake minus the absolute deadline, of the naive loop wake minus the "
           "instant it asked for; t2c includes the wait for the next tick; cpu from the first tick to the last;\n"
+          " this loop aligns its grid to the telemetry once, 1.5 s in (align_to_telemetry): its achieved rate and t2c "
+          "are from the first tick on the aligned grid, lateness and overruns from the start;\n"
           " spin: the spin margin learned by the end; steal %: CPU time the hypervisor took from this machine's "
           "CPUs during the run, /proc/stat)")
     for config in dict.fromkeys(r["config"] for r in rows if r["loop"] == "this loop"):

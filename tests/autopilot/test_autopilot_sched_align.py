@@ -1,0 +1,108 @@
+"""PhaseAligner on synthetic arrivals, and a real-time flight against the simulator aligning its grid once."""
+
+from __future__ import annotations
+
+import random
+
+import pytest
+
+from autopilot.bridge import Bridge
+from autopilot.config import FlyConfig, parse_config_toml
+from autopilot.errors import AutopilotError
+from autopilot.link import MavlinkLink
+from autopilot.runner import fly
+from autopilot.scenario import parse_scenario_toml
+from autopilot.scheduler import PhaseAligner
+
+PERIOD = 10_000_000
+
+
+def _feed(aligner: PhaseAligner, phases_ns: list[int], *, start_ns: int = 5 * PERIOD) -> tuple[int | None, list[int]]:
+    """Tick k's deadline at start + k period; its sample arrived ``phase`` after the grid point before it."""
+    result = None
+    deadlines, arrivals = [], []
+    for k, phase in enumerate(phases_ns):
+        deadline = start_ns + k * PERIOD
+        arrival = deadline - PERIOD + phase
+        out = aligner.observe(deadline, arrival)
+        deadlines.append(deadline)
+        arrivals.append(arrival)
+        if out is not None:
+            assert result is None, "the aligner answers once"
+            result = out
+    return result, [a for a in arrivals]
+
+
+def _ages_after(delay_ns: int, arrivals: list[int], start_ns: int) -> list[int]:
+    """Wait from each arrival to the next deadline of the delayed grid."""
+    return [(start_ns + delay_ns - a) % PERIOD for a in arrivals]
+
+
+@pytest.mark.parametrize("phase_ns", [3_000_000, 9_950_000, 50_000])
+def test_the_delay_puts_the_deadlines_just_after_nearly_every_arrival(phase_ns):
+    rng = random.Random(phase_ns)
+    aligner = PhaseAligner(PERIOD, settle_ticks=0, samples=400, quantile=0.99, guard_ns=100_000)
+    phases = [(phase_ns + rng.randint(-150_000, 150_000)) % PERIOD for _ in range(400)]
+    delay, arrivals = _feed(aligner, phases)
+    assert delay is not None and 0 <= delay < PERIOD and not aligner.reason
+    ages = sorted(_ages_after(delay, arrivals, 5 * PERIOD))
+    # before: a sample waited up to a period; after: guard + scatter for all but the latest 1 %
+    assert ages[int(0.98 * len(ages))] <= 100_000 + 300_000
+    assert sum(age > 400_000 for age in ages) <= 0.02 * len(ages)
+    assert aligner.aligned_at_tick == 400 and aligner.scatter_ns <= 200_000
+
+
+def test_it_waits_for_the_settle_ticks_and_counts_each_sample_once():
+    aligner = PhaseAligner(PERIOD, settle_ticks=10, samples=8)
+    for k in range(10):  # settling: not counted
+        assert aligner.observe(k * PERIOD, k * PERIOD - 1_000_000) is None
+    for k in range(10, 30):  # the same sample again and again: counted once
+        assert aligner.observe(k * PERIOD, 9 * PERIOD) is None
+    outs = [aligner.observe(k * PERIOD, k * PERIOD - 2_000_000) for k in range(30, 40)]
+    assert sum(o is not None for o in outs) == 1 and aligner.done
+    assert aligner.observe(50 * PERIOD, 50 * PERIOD - 1) is None  # after its answer, never again
+    assert aligner.observe(51 * PERIOD, None) is None
+
+
+def test_a_stream_without_a_stable_phase_is_left_alone():
+    rng = random.Random(1)
+    aligner = PhaseAligner(PERIOD, settle_ticks=0, samples=200)
+    delay, _ = _feed(aligner, [rng.randrange(PERIOD) for _ in range(200)])
+    assert delay == 0 and "not stable" in aligner.reason and "not aligned" in aligner.describe()
+
+
+@pytest.mark.parametrize(
+    "kwargs", [{"settle_ticks": -1}, {"samples": 2}, {"quantile": 1.0}, {"quantile": 0.2}, {"guard_ns": -5}]
+)
+def test_bad_aligner_settings_are_refused(kwargs):
+    settings = {"settle_ticks": 0, "samples": 16, **kwargs}
+    with pytest.raises(AutopilotError, match="phase aligner"):
+        PhaseAligner(PERIOD, **settings)
+
+
+def test_the_key_is_in_the_config_file():
+    assert FlyConfig().align_to_telemetry is True
+    config = parse_config_toml("align_to_telemetry = false\n", source="a.toml")
+    assert config.align_to_telemetry is False and parse_config_toml(config.to_toml(), source="again") == config
+    with pytest.raises(Exception, match="align_to_telemetry"):
+        parse_config_toml('align_to_telemetry = "yes"\n', source="b.toml")
+
+
+@pytest.mark.parametrize("align", [True, False])
+def test_a_real_time_flight_aligns_its_grid_once_when_asked(paper, list_recorder, align):
+    from hil import SimConfig, run_simulator_process
+
+    scenario = parse_scenario_toml("name = 'hold'\nduration_s = 2.5\n", source="hold")
+    config = FlyConfig(rate_hz=50.0, heartbeat_wait_s=20.0, sched_policy="other", align_to_telemetry=align)
+    with run_simulator_process(SimConfig(turbulence="off", sensor_noise=False)) as sim:
+        bridge = Bridge(paper.controller, scenario, config)
+        with MavlinkLink(sim.connect_url) as link:
+            result = fly(bridge, link, list_recorder, duration_s=scenario.duration_s)
+    assert result.ended == "duration"
+    events = [p["message"] for _, p in list_recorder.topic("/events") if p["name"] == "realtime"]
+    aligned = [m for m in events if "tick grid" in m]
+    if align:
+        assert len(aligned) == 1 and aligned[0].startswith("tick grid aligned to the telemetry at tick")
+        assert result.aligned_at_tick >= 50 + 25  # 1 s to settle, then 25 new samples
+    else:
+        assert aligned == [] and result.aligned_at_tick is None
