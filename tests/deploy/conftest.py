@@ -7,6 +7,8 @@
   to the pty's slave); ``pull()`` closes the pty like a cable pull (the
   bridge's reads fail with EIO and the path disappears), ``plug()`` makes a
   new pty and points the path at it.
+
+The folder is put on ``sys.path`` so the tests can import ``unit_file``.
 """
 
 from __future__ import annotations
@@ -15,6 +17,7 @@ import json
 import os
 import select
 import socket
+import sys
 import threading
 import tty
 from collections.abc import Iterator
@@ -22,7 +25,9 @@ from pathlib import Path
 
 import pytest
 
-from autopilot.cli import main
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from autopilot.cli import main  # noqa: E402
 
 
 @pytest.fixture(scope="session")

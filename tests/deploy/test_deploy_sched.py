@@ -20,19 +20,11 @@ import pytest
 from autopilot.config import FlyConfig, config_from_mapping
 from autopilot.deployment import FAIL, OK, WARN, check_files, realtime_check
 from autopilot.scheduler import RealtimeRequest, kernel_preemption, probe_realtime
-
-
-def _unit_entries(repo_root) -> dict[str, list[str]]:
-    entries: dict[str, list[str]] = {}
-    for line in (repo_root / "autopilot/deploy/hil-autopilot.service").read_text(encoding="utf-8").splitlines():
-        if "=" in line and not line.startswith(("#", "[")):
-            key, _, value = line.partition("=")
-            entries.setdefault(key.strip(), []).append(value.strip())
-    return entries
+from unit_file import unit_entries
 
 
 def test_the_shipped_unit_permits_what_the_shipped_config_asks(repo_root) -> None:
-    unit = _unit_entries(repo_root)
+    unit = unit_entries(repo_root)
     config = config_from_mapping(
         tomllib.loads((repo_root / "autopilot/deploy/companion.toml").read_text(encoding="utf-8")), source="companion.toml"
     )

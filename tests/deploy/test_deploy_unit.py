@@ -29,17 +29,9 @@ from autopilot.config import config_from_mapping
 from hil import SimConfig, run_simulator_process
 from hil.signing import SigningConfig
 from logs.reader import open_run
+from unit_file import unit_entries
 
 KEY = bytes(range(1, 33))
-
-
-def _unit(repo_root: Path) -> dict[str, list[str]]:
-    entries: dict[str, list[str]] = {}
-    for line in (repo_root / "autopilot/deploy/hil-autopilot.service").read_text(encoding="utf-8").splitlines():
-        if "=" in line and not line.startswith(("#", "[")):
-            key, _, value = line.partition("=")
-            entries.setdefault(key.strip(), []).append(value.strip())
-    return entries
 
 
 def _fifo_permitted(config) -> bool:
@@ -54,7 +46,7 @@ def _fifo_permitted(config) -> bool:
 
 
 def _command(repo_root: Path, tmp_path: Path, sim_url: str, controller_file: Path, sha256: str) -> tuple[list[str], dict[str, str]]:
-    unit = _unit(repo_root)
+    unit = unit_entries(repo_root)
     argv = shlex.split(unit["ExecStart"][0])
     assert Path(argv[0]).name == "autopilot" and argv[1] == "fly"
     config_index = argv.index("--config") + 1
@@ -124,7 +116,7 @@ def test_exec_start_stops_cleanly_on_sigterm(repo_root, tmp_path, controller_fil
         if process.poll() is None:
             process.kill()
             process.communicate()
-    allowed = {int(code) for line in _unit(repo_root)["SuccessExitStatus"] for code in line.split()} | {0}
+    allowed = {int(code) for line in unit_entries(repo_root)["SuccessExitStatus"] for code in line.split()} | {0}
     assert process.returncode in allowed, err
     assert "signal SIGTERM" in out  # the summary says why the flight ended
     assert _finished_log(tmp_path)["ended"] == "signal"
