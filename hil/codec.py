@@ -181,11 +181,26 @@ def decode_frame(frame: bytes | bytearray) -> mavlink.MAVLink_message:
     The object is what pymavlink's ``MAVLink.decode`` returns for it (without a
     signing key: ``_signed`` is False).
     """
-    mlen = frame[1]
     msg_id = frame[7] | (frame[8] << 8) | (frame[9] << 16)
     layout = layout_for_id(msg_id)
     if layout is None:
         raise ValueError(f"message id {msg_id} is not in the dialect")
+    return _decode_frame(frame, layout)
+
+
+def checksum_ok(data: bytes, start: int, body_end: int, crc_extra: int) -> bool:
+    """Whether the frame at ``data[start:]`` (header and payload up to ``body_end``) carries its CRC.
+
+    The CRC covers everything after the start marker up to ``body_end``, then
+    the message's CRC extra byte; it is stored little-endian at ``body_end``.
+    MAVLink 1 and 2 alike.
+    """
+    return x25_crc(data[start + 1:body_end] + bytes((crc_extra,))) == _CRC.unpack_from(data, body_end)[0]
+
+
+def _decode_frame(frame: bytes | bytearray, layout: Layout) -> mavlink.MAVLink_message:
+    mlen = frame[1]
+    msg_id = layout.msg_id
     body_end = HEADER_LEN_V2 + mlen
     msg = layout.message(bytes(frame[HEADER_LEN_V2:body_end]))
     buf = bytearray(frame)
@@ -219,10 +234,10 @@ def decode_datagram(data: bytes) -> list[mavlink.MAVLink_message] | None:
         layout = layout_for_id(data[i + 7] | (data[i + 8] << 8) | (data[i + 9] << 16))
         if layout is None:
             return None
-        if x25_crc(data[i + 1:body_end] + layout.crc_extra_byte) != _CRC.unpack_from(data, body_end)[0]:
+        if not checksum_ok(data, i, body_end, layout.crc_extra):
             return None
         try:
-            out.append(decode_frame(data[i:total]))
+            out.append(_decode_frame(data[i:total], layout))
         except (struct.error, TypeError, ValueError):
             return None
         i = total

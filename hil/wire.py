@@ -55,7 +55,6 @@ HEADER_LEN_V2 = 10
 CRC_LEN = 2
 SIGNATURE_LEN = 13
 IFLAG_SIGNED = 0x01
-_CRC = struct.Struct("<H")
 
 
 class FrameParser:
@@ -102,7 +101,7 @@ class FrameParser:
                 i += total
                 continue
             body_end = i + header_len + payload_len
-            if codec.x25_crc(data[i + 1:body_end] + bytes((msg_type.crc_extra,))) != _CRC.unpack_from(data, body_end)[0]:
+            if not codec.checksum_ok(data, i, body_end, msg_type.crc_extra):
                 self.rejected["bad_crc"] += 1
                 i = _next_magic(data, i + 1)
                 continue
