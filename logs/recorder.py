@@ -331,22 +331,17 @@ class McapRecorder:
         is writing, it returns 0 at once. Chunk compression, flushes and
         fsync stay on the writer thread.
         """
-        queue = self._queue
-        if not queue or self._error is not None or not self._lock.acquire(blocking=False):
+        if not self._queue or self._error is not None or not self._lock.acquire(blocking=False):
             return 0
-        n = 0
         try:
-            while queue and n < max_records:
-                topic, mono_ns, payload, raw = queue.popleft()
-                self._write_one(topic, mono_ns, payload, raw)
-                n += 1
+            return self._write_queued(max_records)
         except Exception as exc:  # noqa: BLE001 - never into the caller's loop; the writer thread reports it
             self._error = exc
             self._open = False
-            queue.clear()
+            self._queue.clear()
+            return 0
         finally:
             self._lock.release()
-        return n
 
     # -------------------------------------------------------------- counters
     @property
@@ -468,12 +463,7 @@ class McapRecorder:
         n = 0
         while queue:
             with self._lock:
-                for _ in range(_YIELD_EVERY):
-                    if not queue:
-                        break
-                    topic, mono_ns, payload, raw = queue.popleft()
-                    self._write_one(topic, mono_ns, payload, raw)
-                    n += 1
+                n += self._write_queued(_YIELD_EVERY)
                 if self._writer.chunk_full:
                     self._writer.close_chunk()
             time.sleep(0)  # give up the GIL: a loop thread waiting for it runs now, not at the switch interval
@@ -483,6 +473,15 @@ class McapRecorder:
                     self._flush()
                 last_flush = time.monotonic()
         return last_flush
+
+    def _write_queued(self, max_records: int) -> int:
+        """Write up to ``max_records`` from the queue (the caller holds ``_lock``); how many."""
+        queue = self._queue
+        n = 0
+        while queue and n < max_records:
+            self._write_one(*queue.popleft())
+            n += 1
+        return n
 
     def _write_one(self, topic: str, mono_ns: int, payload: Any, raw: bool) -> None:
         channel_id = self._channel_ids.get(topic)
