@@ -307,7 +307,7 @@ class PhaseAligner:
     """
 
     __slots__ = ("period_ns", "settle_ticks", "samples", "quantile", "guard_ns", "_phases", "_last_arrival",
-                 "_ticks", "done", "aligned_at_tick", "delay_ns", "scatter_ns", "reason")
+                 "_ticks", "aligned_at_tick", "delay_ns", "scatter_ns", "reason")
 
     def __init__(
         self, period_ns: int, *, settle_ticks: int, samples: int, quantile: float = 0.99, guard_ns: int = 100_000
@@ -325,24 +325,27 @@ class PhaseAligner:
         self._phases: list[int] = []
         self._last_arrival: int | None = None
         self._ticks = 0
-        self.done = False
         self.aligned_at_tick: int | None = None
         self.delay_ns = 0
         self.scatter_ns = 0
         self.reason = ""
 
+    @property
+    def done(self) -> bool:
+        """Whether the aligner has given its answer."""
+        return self.aligned_at_tick is not None
+
     def observe(self, deadline_ns: int, arrival_ns: int | None) -> int | None:
         """Note one tick; the grid's delay in ns once (``None`` before and after)."""
         tick = self._ticks
         self._ticks += 1
-        if self.done:
+        if self.aligned_at_tick is not None:
             return None
         if tick >= self.settle_ticks and arrival_ns is not None and arrival_ns != self._last_arrival:
             self._phases.append((arrival_ns - deadline_ns) % self.period_ns)
         self._last_arrival = arrival_ns
         if len(self._phases) < self.samples:
             return None
-        self.done = True
         self.aligned_at_tick = tick + 1
         period = self.period_ns
         angles = [2.0 * math.pi * p / period for p in self._phases]
