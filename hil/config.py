@@ -94,6 +94,13 @@ class SimConfig:
         usually answers within it, which saves the sleep/wake-up pair
         (about 35 µs each way on a virtual machine) on every frame, for
         up to that much CPU per frame when the answer is slower.
+    realtime_send_lead_s:
+        Real time: wake at most this many wall-clock seconds before a
+        telemetry instant to step the physics and build the frame, then poll
+        the socket until the instant and send (default 1 ms; the lead actually
+        used is learned from what the frames needed, :mod:`hil.pacing`; 0
+        sends when the wake-up and the work are done, 0.3-0.6 ms late on a
+        virtual machine). Costs up to that much CPU per telemetry instant.
     flood_packets_per_s, flood_burst_packets:
         Token bucket on received datagrams (a datagram costs one token per
         started 280 bytes, one maximal MAVLink 2 frame); beyond it datagrams
@@ -122,6 +129,7 @@ class SimConfig:
     lockstep_timeout_s: float = 2.0
     pack_frames: bool | None = None
     lockstep_spin_s: float = 0.0005
+    realtime_send_lead_s: float = 0.001
     flood_packets_per_s: float = 20000.0
     flood_burst_packets: int = 2000
     signing: SigningConfig | None = None
@@ -156,6 +164,14 @@ class SimConfig:
             or not 0.0 <= self.lockstep_spin_s <= 0.1
         ):
             raise SimError(f"lockstep_spin_s: expected seconds in 0..0.1 (0 = off), got {self.lockstep_spin_s!r}")
+        if (
+            isinstance(self.realtime_send_lead_s, bool)
+            or not isinstance(self.realtime_send_lead_s, (int, float))
+            or not 0.0 <= self.realtime_send_lead_s <= 0.02
+        ):
+            raise SimError(
+                f"realtime_send_lead_s: expected seconds in 0..0.02 (0 = off), got {self.realtime_send_lead_s!r}"
+            )
         _check_positive(self.flood_packets_per_s, "flood_packets_per_s")
         _check_int(self.flood_burst_packets, "flood_burst_packets", 1, 10**9)
         if self.signing is not None and not isinstance(self.signing, SigningConfig):

@@ -9,6 +9,11 @@ of two clocks:
   ``t0 + k / (physics_rate * speedup)``; the loop sleeps in ``select`` until
   the next telemetry or override-lapse step or the next datagram, catches the
   physics up to the wall clock, then applies what it received at that step.
+  It wakes ``realtime_send_lead_s`` (learned, :mod:`hil.pacing`) before a
+  telemetry step, steps the physics to it and builds the frame, then polls
+  the socket until the step's instant and sends: the frame leaves at its
+  instant, not after a wake-up and the work. A command that arrives in that
+  lead applies from the telemetry step on, not from the step before it.
   A stall longer than :data:`MAX_CATCH_UP_S` of wall time is not caught up:
   the deadlines are re-anchored and the slip is counted.
 * **Lockstep**: the simulator is the clock. Once a peer is known it sends one
@@ -39,6 +44,7 @@ from design.aircraft_file import Aircraft, read_aircraft_file
 from hil.config import SimConfig
 from hil.errors import SimError
 from hil.inputs import LOCKSTEP_FLAG, ControlInputs
+from hil.pacing import SendLead, SendTiming
 from hil.services import COMPONENT_ID, SYSTEM_ID, Services, parameters
 from hil.settings import vehicle_settings
 from hil.telemetry import Schedule, TelemetryBuilder
@@ -134,6 +140,9 @@ class Simulator:
             lockstep_frames=0, lockstep_timeouts=0, realtime_slips=0, impulses=0,
         )
         self._load_permille = 0
+        lead_s = config.realtime_send_lead_s
+        self._send_lead = SendLead(lead_s) if lead_s > 0.0 and not config.lockstep else None
+        self._send_timing = SendTiming()
 
     # -- socket ---------------------------------------------------------------------------
 
@@ -204,9 +213,11 @@ class Simulator:
         clock = self._clock
         steps_per_s = self.config.physics_rate_hz * self.config.speedup
         max_lag_steps = int(MAX_CATCH_UP_S * steps_per_s) + 1
+        lead = self._send_lead
         t0, s0 = clock(), self.vehicle.steps
         next_housekeeping = t0
         load_window_start, busy_s = t0, 0.0
+        timed_out = False
         while not stop():
             woke = clock()
             target = s0 + int((woke - t0) * steps_per_s)
@@ -214,22 +225,47 @@ class Simulator:
                 self.counters["realtime_slips"] += 1
                 t0, s0 = woke, self.vehicle.steps
                 target = s0
-            self._advance_to(target)
+            due = self._schedule.next_due_step() if lead is not None else None
+            early = due is not None and due > target and t0 + (due - s0) / steps_per_s - woke <= lead.lead_s
+            messages = self._advance_to(due if early else target)
+            held_s = 0.0
+            if messages:
+                due_at = t0 + (self.vehicle.steps - s0) / steps_per_s
+                ready = clock()
+                if early and timed_out:
+                    lead.observe(ready - (due_at - lead.lead_s))
+                if ready < due_at:
+                    self._hold_until(due_at)
+                sending = clock()
+                held_s = max(0.0, sending - ready)
+                self._send(messages)
+                self._send_timing.observe(sending - due_at)
             self._receive(lockstep=False)
             now = clock()
             if housekeeping is not None and now >= next_housekeeping:
                 housekeeping()
                 next_housekeeping = now + interval_s
-            busy_s += clock() - woke
+            busy_s += clock() - woke - held_s
             if now - load_window_start >= 1.0:
                 self._load_permille = int(1000.0 * busy_s / (now - load_window_start))
                 load_window_start, busy_s = now, 0.0
             next_step = self._next_event_step()
             wait = interval_s
             if next_step is not None:
-                wait = min(wait, t0 + (next_step - s0) / steps_per_s - clock())
+                wake_at = t0 + (next_step - s0) / steps_per_s
+                if lead is not None and next_step == self._schedule.next_due_step():
+                    wake_at -= lead.lead_s
+                wait = min(wait, wake_at - clock())
+            timed_out = True
             if wait > 0.0:
-                select.select([self._sock], [], [], wait)
+                readable, _, _ = select.select([self._sock], [], [], wait)
+                timed_out = not readable
+
+    def _hold_until(self, instant: float) -> None:
+        """Real time: poll the socket without sleeping until ``instant`` (a frame waits, built, for its instant)."""
+        clock = self._clock
+        while clock() < instant:
+            self._receive(lockstep=False)
 
     def _run_lockstep(self, stop: Stop, housekeeping: Callable[[], None] | None, interval_s: float) -> None:
         clock = self._clock
@@ -293,13 +329,18 @@ class Simulator:
             candidates.append(math.ceil(lapse_us / self._step_us - 1e-9))
         return min(candidates) if candidates else None
 
-    def _advance_to(self, target: int, *, emit: bool = True) -> None:
+    def _advance_to(self, target: int, *, emit: bool = True) -> list[mavlink.MAVLink_message]:
+        """Step the physics to ``target``; with ``emit``, send what falls due on the way.
+
+        What falls due at ``target`` itself is returned, not sent: the
+        real-time loop may have got there ahead of the wall clock.
+        """
         vehicle = self.vehicle
         while True:
-            if emit:
-                self._at_step()
+            messages = self._due_messages() if emit else []
             if vehicle.steps >= target:
-                return
+                return messages
+            self._send(messages)
             event = self._next_event_step(telemetry=emit)
             stop_at = target if event is None else min(target, max(event, vehicle.steps + 1))
             vehicle.step(stop_at - vehicle.steps)
@@ -311,17 +352,17 @@ class Simulator:
             timeout = self.config.override_timeout_s
             self._notices.append((mavlink.MAV_SEVERITY_WARNING, f"RC override {name} lapsed ({timeout:g}s), to trim"))
 
-    def _at_step(self) -> None:
-        """Real time: send what is due at the current step."""
+    def _due_messages(self) -> list[mavlink.MAVLink_message]:
+        """Real time: what is due at the current step (telemetry and pending notices)."""
         names = self._schedule.take_due(self.vehicle.steps)
         self._report_rejections()
         if not names and not self._notices:
-            return
+            return []
         state = self.vehicle.snapshot()
         status = self._status_fields()
         messages = self._take_notices()
         messages += [self._builder.build(name, state, status) for name in names]
-        self._send(messages)
+        return messages
 
     def _emit_frame(self) -> None:
         """Lockstep: due telemetry, notices, and HIL_STATE_QUATERNION last."""
@@ -498,5 +539,6 @@ class Simulator:
             "peers": len(self._peers),
             "telemetry_rates_hz": {name: self._schedule.rate_hz(name) for name in self.config.telemetry_rates_hz()},
             "signing": None if self._checker is None else self._checker.report(),
+            "realtime_sends": None if self.config.lockstep else self._send_timing.report(self._send_lead),
             **{k: int(v) for k, v in self.counters.items()},
         }
