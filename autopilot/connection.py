@@ -170,6 +170,11 @@ class ReconnectingLink:
         self.reopens += 1
         return self._link
 
+    @property
+    def last_read_age_ns(self) -> int:
+        """The transport's age of the last datagram read (0 when unknown or closed)."""
+        return getattr(self._link, "last_read_age_ns", 0) if self._link is not None else 0
+
     def read(self) -> bytes:
         link = self._ensure()
         if link is None:

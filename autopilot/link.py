@@ -15,14 +15,22 @@ Connection strings are pymavlink's:
 Reads never block (:meth:`MavlinkLink.read` returns ``b""`` when nothing is
 waiting); :meth:`MavlinkLink.wait_readable` blocks up to a timeout on the
 socket with ``select`` (microsecond timeouts, unlike epoll's milliseconds).
+On UDP the kernel stamps each datagram as it arrives
+(:mod:`autopilot.receive_stamps`): after a read, ``last_read_age_ns`` is how
+long before it the datagram came (0 when unknown: serial, TCP, or a kernel
+without the stamps), so the loop's arrival times are the arrivals, not its
+reads.
 """
 
 from __future__ import annotations
 
 import select
+import socket
+import time
 from types import TracebackType
 from typing import Any
 
+from autopilot import receive_stamps
 from autopilot.errors import LinkError
 
 _SOCKET_SCHEMES = ("udpin:", "udpout:", "udp:", "tcp:", "tcpin:")
@@ -81,6 +89,11 @@ class MavlinkLink:
 
             pin_udp_client(self._conn.port, url)
         self._fd = self._conn.fd if getattr(self._conn, "fd", None) is not None else None
+        port = getattr(self._conn, "port", None)
+        udp = serial is None and isinstance(port, socket.socket) and port.type == socket.SOCK_DGRAM
+        self._udp: socket.socket | None = port if udp and receive_stamps.enable(port) else None
+        #: Nanoseconds from the kernel's receipt of the last datagram read to the read (0: unknown).
+        self.last_read_age_ns = 0
         self.read_errors = 0
         self.bytes_in = 0
         self.bytes_out = 0
@@ -88,6 +101,8 @@ class MavlinkLink:
 
     def read(self) -> bytes:
         """One non-blocking read: a UDP datagram, or whatever a stream has waiting (``b""`` if nothing)."""
+        if self._udp is not None:
+            return self._read_stamped(self._udp)
         try:
             data = self._conn.recv(_READ_BYTES)
         except OSError:
@@ -97,6 +112,26 @@ class MavlinkLink:
             return b""
         self.bytes_in += len(data)
         return bytes(data)
+
+    def _read_stamped(self, sock: socket.socket) -> bytes:
+        """A UDP read through ``recvmsg`` with the kernel's stamp, keeping pymavlink's peer bookkeeping."""
+        try:
+            data, address, self.last_read_age_ns = receive_stamps.receive(sock, _READ_BYTES)
+        except (BlockingIOError, ConnectionRefusedError):
+            return b""  # nothing waiting; or an ICMP "port unreachable" from a vehicle not up yet (as pymavlink)
+        except OSError:
+            self.read_errors += 1
+            return b""
+        conn = self._conn
+        if conn.udp_server:  # udpin: answers go to whoever sent (pymavlink's mavudp.recv does the same)
+            conn.clients.add(address)
+            conn.clients_last_alive[address] = time.time()
+        elif conn.broadcast:
+            conn.last_address = address
+        if not data:
+            return b""
+        self.bytes_in += len(data)
+        return data
 
     def wait_readable(self, timeout_s: float) -> bool:
         """Block until the link has data or ``timeout_s`` passed; ``True`` when readable."""

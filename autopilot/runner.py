@@ -225,21 +225,24 @@ def _hello_encoder(bridge: Bridge) -> Any:
 class _Io:
     """The link, the recorder and the bridge, wired together for one flight."""
 
-    __slots__ = ("bridge", "link", "recorder", "clock", "reads")
+    __slots__ = ("bridge", "link", "recorder", "clock", "reads", "aged")
 
     def __init__(self, bridge: Bridge, link: Any, recorder: Recorder, clock: Callable[[], int]) -> None:
         self.bridge, self.link, self.recorder, self.clock = bridge, link, recorder, clock
         self.reads = 0
+        #: The link reports each datagram's age (kernel receive stamp): arrival = now - age.
+        self.aged = hasattr(link, "last_read_age_ns")
 
     def drain(self) -> int:
         """Read everything waiting, stamping and recording each read; return how many."""
         link, bridge, recorder, clock = self.link, self.bridge, self.recorder, self.clock
         count = 0
+        aged = self.aged
         while count < _MAX_READS_PER_DRAIN:
             data = link.read()
             if not data:
                 break
-            arrival = clock()
+            arrival = clock() - link.last_read_age_ns if aged else clock()
             recorder.record_raw(TOPIC_IN, arrival, data)
             bridge.on_packet(data, arrival)
             count += 1

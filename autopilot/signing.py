@@ -125,6 +125,11 @@ class SignedLink:
         """The wrapped transport."""
         return self._link
 
+    @property
+    def last_read_age_ns(self) -> int:
+        """The transport's age of the last datagram read (0 when unknown)."""
+        return getattr(self._link, "last_read_age_ns", 0)
+
     def read(self) -> bytes:
         """The accepted frames of the next read(s) (``b""`` when nothing is waiting or nothing was accepted).
 
