@@ -240,6 +240,7 @@ class Bridge:
         self._tick = 0
         self._engaged = False
         self._health_reason: str | None = "not yet engaged"
+        self._unfinished: tuple[TickOutput, Any, float, int | None, int | None] | None = None
 
     @classmethod
     def from_texts(
@@ -291,6 +292,18 @@ class Bridge:
         return self._engaged
 
     # --------------------------------------------------------------- packets in
+
+    def fresh_telemetry_arrival(self, after_ns: int | None) -> int | None:
+        """The arrival of the later of the latest airspeed and pitch when both came after ``after_ns``, else ``None``.
+
+        ``after_ns`` ``None``: whenever both have arrived at all.
+        """
+        airspeed, pitch = self._airspeed, self._pitch
+        if airspeed is None or pitch is None:
+            return None
+        if after_ns is not None and min(airspeed.arrival_mono_ns, pitch.arrival_mono_ns) <= after_ns:
+            return None
+        return max(airspeed.arrival_mono_ns, pitch.arrival_mono_ns)
 
     def on_packet(self, data: bytes, arrival_mono_ns: int) -> None:
         """Parse one read from the link (a datagram, or a stream read) and update the freshest telemetry.
@@ -618,7 +631,26 @@ class Bridge:
         return (self._base_setpoint[0] + offsets[0], self._base_setpoint[1] + offsets[1])
 
     def tick(self, tick_mono_ns: int, flight_time_s: float) -> TickOutput:
-        """Run one tick at snapshot instant ``tick_mono_ns`` and flight time ``flight_time_s``."""
+        """Run one tick at snapshot instant ``tick_mono_ns`` and flight time ``flight_time_s``.
+
+        The same as :meth:`tick_command` followed by :meth:`finish_tick`.
+        """
+        out = self.tick_command(tick_mono_ns, flight_time_s)
+        self.finish_tick(out)
+        return out
+
+    def tick_command(self, tick_mono_ns: int, flight_time_s: float) -> TickOutput:
+        """The first half of a tick: everything up to the packets, the command last.
+
+        The law's state update and this tick's ``/setpoint``, ``/command`` and
+        ``/controller_state`` records wait for :meth:`finish_tick`, which
+        must be called before the next tick: a runner sends the packets in
+        between, so the time from the measurement to the command holds only
+        what the command needs (the law's ``D e``, limits and the encoding).
+        Until then ``records`` holds the telemetry and event records only.
+        """
+        if self._unfinished is not None:
+            raise RuntimeError("Bridge.tick_command() before finish_tick() of the previous tick")
         cfg = self.config
         packets: list[bytes] = []
         self._link_packets(tick_mono_ns, packets)
@@ -640,7 +672,7 @@ class Bridge:
                 self._engaged = True
                 self.counters.engages += 1
                 self._event(tick_mono_ns, LEVEL_INFO, "engage", f"engaged at t = {flight_time_s:.3f} s")
-            step = self.law.step(error)
+            step = self.law.output(error)
             command, unlimited, saturated = step.command, step.unlimited, step.saturated
         else:
             if self._engaged:
@@ -696,9 +728,44 @@ class Bridge:
                     )
                 )
             )
-        tick_fields = {"tick": tick, "tick_mono_ns": tick_mono_ns, "flight_time_s": flight_time_s}
         records = self._pending
         self._pending = []
+        messages = tuple(self._messages)
+        self._messages.clear()
+        self._tick += 1
+        out = TickOutput(
+            tick=tick,
+            tick_mono_ns=tick_mono_ns,
+            flight_time_s=flight_time_s,
+            packets=tuple(packets),
+            records=records,
+            engaged=engaged,
+            command=(elevator, throttle),
+            setpoint=setpoint,
+            measured=measured,
+            telemetry_arrival_mono_ns=arrival,
+            unlimited=(unlimited[0], unlimited[1]),
+            saturated=(saturated[0], saturated[1]),
+            messages=messages,
+        )
+        self._unfinished = (out, error, elevator_norm, elevator_pwm, throttle_pwm)
+        return out
+
+    def finish_tick(self, out: TickOutput) -> None:
+        """The second half of the tick :meth:`tick_command` returned: the law's state update, the tick's records."""
+        if self._unfinished is None or self._unfinished[0] is not out:
+            raise RuntimeError("Bridge.finish_tick() for a tick that is not the one in progress")
+        _, error, elevator_norm, elevator_pwm, throttle_pwm = self._unfinished
+        self._unfinished = None
+        cfg = self.config
+        engaged = out.engaged
+        if engaged:
+            self.law.update()
+        tick, tick_mono_ns, flight_time_s = out.tick, out.tick_mono_ns, out.flight_time_s
+        setpoint, measured = out.setpoint, out.measured
+        (elevator, throttle), unlimited, saturated = out.command, out.unlimited, out.saturated
+        records = out.records
+        tick_fields = {"tick": tick, "tick_mono_ns": tick_mono_ns, "flight_time_s": flight_time_s}
         records.append(("/setpoint", tick_mono_ns, {**tick_fields, "airspeed_m_s": setpoint[0], "pitch_rad": setpoint[1]}))
         records.append(
             (
@@ -726,30 +793,12 @@ class Bridge:
                 tick_mono_ns,
                 {
                     **tick_fields,
-                    "error_model": [] if error is None else error.tolist(),
+                    "error_model": [] if error is None else list(error),
                     "x": self.law.state.tolist(),
                     "measured_airspeed_m_s": None if measured is None else measured[0],
                     "measured_pitch_rad": None if measured is None else measured[1],
                 },
             )
-        )
-        messages = tuple(self._messages)
-        self._messages.clear()
-        self._tick += 1
-        return TickOutput(
-            tick=tick,
-            tick_mono_ns=tick_mono_ns,
-            flight_time_s=flight_time_s,
-            packets=tuple(packets),
-            records=records,
-            engaged=engaged,
-            command=(elevator, throttle),
-            setpoint=setpoint,
-            measured=measured,
-            telemetry_arrival_mono_ns=arrival,
-            unlimited=(unlimited[0], unlimited[1]),
-            saturated=(saturated[0], saturated[1]),
-            messages=messages,
         )
 
     def _aileron_pwm(self, engaged: bool) -> int:

@@ -40,6 +40,7 @@ Bumpless engage: :meth:`ControlLaw.engage` sets ``x = C⁺ (u_now − D e)``
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -79,8 +80,8 @@ class ControlLaw:
     """
 
     __slots__ = (
-        "_C", "_D", "_L", "_M", "_n", "dt_s", "_in_scale", "_trim", "_scale", "_lo", "_hi",
-        "_step_max", "_x", "_last", "n_inputs", "n_outputs",
+        "_C", "_D", "_L", "_AB", "_n", "dt_s", "_in_scale", "_trim", "_scale", "_lo", "_hi",
+        "_step_max", "_d_rows", "_x", "_last", "_pending", "_pre", "_lo_now", "_hi_now", "n_inputs", "n_outputs",
     )
 
     def __init__(
@@ -128,19 +129,20 @@ class ControlLaw:
                     f"radius {radius:.6g}, allowed: < 1; use a smaller gain or anti_windup = 'none'"
                 )
         self._C, self._D, self._L = C, D, L
-        self._M = np.block([[A, B], [C, D]])  # [x+; u_lin] = M [x; e], one product per tick
+        self._AB = np.hstack([A, B])  # x+ = [A B] [x; e^r], after the command is out
         self._n = n
         self.dt_s = float(dt_s)
-        self._in_scale = np.array(input_per_model_unit, dtype=float)
-        self._trim = np.array(output_trim, dtype=float)
-        self._scale = np.array(output_per_model_unit, dtype=float)
-        self._lo = np.array(output_min, dtype=float)
-        self._hi = np.array(output_max, dtype=float)
-        self._step_max = np.array(
-            [np.inf if r is None else float(r) * self.dt_s for r in output_rate_limit_per_s], dtype=float
-        )
+        self._in_scale = tuple(float(v) for v in input_per_model_unit)
+        self._trim = tuple(float(v) for v in output_trim)
+        self._scale = tuple(float(v) for v in output_per_model_unit)
+        self._lo = tuple(float(v) for v in output_min)
+        self._hi = tuple(float(v) for v in output_max)
+        self._step_max = tuple(math.inf if r is None else float(r) * self.dt_s for r in output_rate_limit_per_s)
+        self._d_rows = tuple(tuple(float(v) for v in row) for row in D)
         self._x = np.zeros(n)
-        self._last = self._trim.copy()
+        self._last = self._trim
+        self._pending: tuple[tuple[float, ...], tuple[float, ...], tuple[float, ...], bool] | None = None
+        self._prepare()
         self.n_inputs, self.n_outputs = m_in, m_out
 
     @property
@@ -151,44 +153,72 @@ class ControlLaw:
     @property
     def last_command(self) -> tuple[float, ...]:
         """The last applied command, engineering units (trim before the first tick)."""
-        return tuple(float(v) for v in self._last)
+        return self._last
 
     @property
     def trim(self) -> tuple[float, ...]:
-        return tuple(float(v) for v in self._trim)
+        return self._trim
 
-    def error_model(self, setpoint: Sequence[float], measured: Sequence[float]) -> np.ndarray:
+    def error_model(self, setpoint: Sequence[float], measured: Sequence[float]) -> tuple[float, ...]:
         """``(setpoint - measured) / per_model_unit`` per input, model units."""
-        return (np.asarray(setpoint, dtype=float) - np.asarray(measured, dtype=float)) / self._in_scale
+        return tuple((float(r) - float(y)) / k for r, y, k in zip(setpoint, measured, self._in_scale, strict=True))
 
-    def engage(self, error_model: np.ndarray, actuator_now: Sequence[float]) -> None:
+    def engage(self, error_model: Sequence[float], actuator_now: Sequence[float]) -> None:
         """Bumpless engage: the next output for ``error_model`` equals ``actuator_now``."""
-        now = np.clip(np.asarray(actuator_now, dtype=float), self._lo, self._hi)
-        u_now = (now - self._trim) / self._scale
-        self._x = np.linalg.pinv(self._C) @ (u_now - self._D @ error_model) if self._x.size else self._x
+        now = self._clip(actuator_now)
+        u_now = (np.array(now) - self._trim) / self._scale
+        if self._x.size:
+            self._x = np.linalg.pinv(self._C) @ (u_now - self._D @ np.asarray(error_model, dtype=float))
         self._last = now
+        self._pending = None
+        self._prepare()
 
     def hold(self, actuator_now: Sequence[float]) -> None:
         """Record where the actuators are while the law is not engaged (rate limits start there)."""
-        self._last = np.clip(np.asarray(actuator_now, dtype=float), self._lo, self._hi)
+        self._last = self._clip(actuator_now)
+        self._pending = None
+        self._prepare()
 
-    def step(self, error_model: np.ndarray) -> LawStep:
-        """One tick: command for ``error_model``, then the state update."""
-        n = self._n
-        y = self._M @ np.concatenate((self._x, error_model))
-        u_lin = y[n:]
-        unlimited = self._trim + self._scale * u_lin
-        lo = np.maximum(self._lo, self._last - self._step_max)
-        hi = np.minimum(self._hi, self._last + self._step_max)
-        command = np.minimum(np.maximum(unlimited, lo), hi)
-        saturated = command != unlimited
-        if saturated.any():
-            self._x = y[:n] + self._L @ ((command - self._trim) / self._scale - u_lin)
-        else:
-            self._x = y[:n]
+    def output(self, error_model: Sequence[float]) -> LawStep:
+        """This tick's command for ``error_model``; the state update waits for :meth:`update`.
+
+        ``C x`` and the rate-limited bounds were computed after the previous
+        tick (:meth:`_prepare`), so what is left between a measurement and its
+        command is ``D e``, the trim and the limits, in plain floats.
+        """
+        e = tuple(float(v) for v in error_model)
+        u_lin = tuple(p + sum(d * v for d, v in zip(row, e)) for p, row in zip(self._pre, self._d_rows))
+        unlimited = tuple(t + k * u for t, k, u in zip(self._trim, self._scale, u_lin))
+        command = tuple(min(max(v, lo), hi) for v, lo, hi in zip(unlimited, self._lo_now, self._hi_now))
+        saturated = tuple(c != v for c, v in zip(command, unlimited))
+        self._pending = (e, u_lin, command, any(saturated))
         self._last = command
-        return LawStep(
-            command=tuple(command.tolist()),
-            unlimited=tuple(unlimited.tolist()),
-            saturated=tuple(saturated.tolist()),
-        )
+        return LawStep(command=command, unlimited=unlimited, saturated=saturated)
+
+    def update(self) -> None:
+        """The state update for the last :meth:`output`: ``x+ = A x + B e^r`` (module docstring)."""
+        if self._pending is None:
+            raise RuntimeError("ControlLaw.update() without an output() before it")
+        e, u_lin, command, saturated = self._pending
+        self._pending = None
+        x_next = self._AB @ np.concatenate((self._x, e))
+        if saturated:
+            applied = (np.array(command) - self._trim) / self._scale
+            x_next = x_next + self._L @ (applied - np.array(u_lin))
+        self._x = x_next
+        self._prepare()
+
+    def step(self, error_model: Sequence[float]) -> LawStep:
+        """One tick: :meth:`output`, then :meth:`update`."""
+        result = self.output(error_model)
+        self.update()
+        return result
+
+    def _clip(self, values: Sequence[float]) -> tuple[float, ...]:
+        return tuple(min(max(float(v), lo), hi) for v, lo, hi in zip(values, self._lo, self._hi, strict=True))
+
+    def _prepare(self) -> None:
+        """What the next output needs that no measurement changes: ``C x`` and the rate-limited bounds."""
+        self._pre = tuple((self._C @ self._x).tolist()) if self._n else (0.0,) * len(self._trim)
+        self._lo_now = tuple(max(lo, last - m) for lo, last, m in zip(self._lo, self._last, self._step_max))
+        self._hi_now = tuple(min(hi, last + m) for hi, last, m in zip(self._hi, self._last, self._step_max))

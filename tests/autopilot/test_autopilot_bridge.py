@@ -287,3 +287,38 @@ def test_flight_series_is_a_bounded_ring_in_time_order() -> None:
     assert series.engaged.tolist() == [False, True, False, True, False]
     with pytest.raises(AttributeError):
         series.no_such_field  # noqa: B018
+
+
+def test_tick_in_two_halves_is_the_whole_tick(paper, vehicle_encoder) -> None:
+    # The real-time runner sends between tick_command() and finish_tick(); packets and records must be the
+    # ones tick() makes, and the halves must come in order.
+    whole, vehicle = _realtime(paper, vehicle_encoder)
+    halves = Bridge(paper.controller, _scenario(), FlyConfig())
+    for k in range(80):
+        t = k * PERIOD_NS + 100
+        for bridge in (whole, halves):
+            _feed(bridge, vehicle, t - 50, airspeed=201.0 + 0.01 * k, pitch=0.04, heartbeat=(k % 25 == 0))
+        a = whole.tick(t, k * 0.02)
+        b = halves.tick_command(t, k * 0.02)
+        assert not any(topic == "/command" for topic, _, _ in b.records)  # the tick's records come after
+        with pytest.raises(RuntimeError, match="before finish_tick"):
+            halves.tick_command(t, k * 0.02)
+        halves.finish_tick(b)
+        assert (a.packets, a.command, a.engaged) == (b.packets, b.command, b.engaged)
+        assert a.records == b.records
+    with pytest.raises(RuntimeError, match="not the one in progress"):
+        halves.finish_tick(b)
+
+
+def test_fresh_telemetry_arrival_needs_both_measurements_after_the_last_used(paper, vehicle_encoder) -> None:
+    bridge, vehicle = _realtime(paper, vehicle_encoder)
+    assert bridge.fresh_telemetry_arrival(None) is None
+    bridge.on_packet(vehicle.vfr_hud(201.0), 1_000)
+    assert bridge.fresh_telemetry_arrival(None) is None  # no pitch yet
+    bridge.on_packet(vehicle.attitude(0.04, 0), 1_500)
+    assert bridge.fresh_telemetry_arrival(None) == 1_500
+    assert bridge.fresh_telemetry_arrival(1_500) is None
+    bridge.on_packet(vehicle.attitude(0.05, 1), 3_000)
+    assert bridge.fresh_telemetry_arrival(1_500) is None  # the airspeed is still the old one
+    bridge.on_packet(vehicle.vfr_hud(201.5), 3_200)
+    assert bridge.fresh_telemetry_arrival(1_500) == 3_200

@@ -143,3 +143,34 @@ def test_gain_making_the_saturated_controller_unstable_is_refused() -> None:
             output_max=[1.0, 1.0],
             output_rate_limit_per_s=[None, None],
         )
+
+
+def test_output_then_update_is_the_step_and_update_needs_an_output(paper) -> None:
+    # The runner sends the command between output() and update(); that split must not change the law.
+    c = paper.controller
+    whole, split = _law(c), _law(c)
+    rng = np.random.default_rng(3)
+    for k in range(400):
+        setpoint = [201.0 + (30.0 if 100 <= k < 250 else 0.0), 0.04]  # long enough to saturate the throttle
+        measured = [201.0 + rng.normal(0, 0.5), 0.04 + rng.normal(0, 0.01)]
+        a = whole.step(whole.error_model(setpoint, measured))
+        b = split.output(split.error_model(setpoint, measured))
+        assert split.last_command == b.command  # the rate limit of the next tick starts from what was sent
+        split.update()
+        assert (a.command, a.unlimited, a.saturated) == (b.command, b.unlimited, b.saturated)
+        assert np.array_equal(whole.state, split.state)
+    assert any(a.saturated)
+    with pytest.raises(RuntimeError, match="without an output"):
+        split.update()
+
+
+def test_hold_and_engage_drop_a_pending_update(paper) -> None:
+    law = _law(paper.controller)
+    error = law.error_model([205.0, 0.06], [201.0, 0.04])
+    law.output(error)
+    law.hold([-0.02, 0.6])
+    with pytest.raises(RuntimeError):
+        law.update()
+    law.output(error)
+    law.engage(error, [0.01, 0.5])
+    assert law.step(error).command == pytest.approx((0.01, 0.5), abs=1e-12)
