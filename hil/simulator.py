@@ -143,6 +143,8 @@ class Simulator:
         lead_s = config.realtime_send_lead_s
         self._send_lead = SendLead(lead_s) if lead_s > 0.0 and not config.lockstep else None
         self._send_timing = SendTiming()
+        #: Real time: (t0, s0, steps per wall second), where step s is due at t0 + (s - s0) / rate.
+        self._grid = (clock(), 0, config.physics_rate_hz * config.speedup)
 
     # -- socket ---------------------------------------------------------------------------
 
@@ -225,6 +227,7 @@ class Simulator:
                 self.counters["realtime_slips"] += 1
                 t0, s0 = woke, self.vehicle.steps
                 target = s0
+            self._grid = (t0, s0, steps_per_s)
             due = self._schedule.next_due_step() if lead is not None else None
             early = due is not None and due > target and t0 + (due - s0) / steps_per_s - woke <= lead.lead_s
             messages = self._advance_to(due if early else target)
@@ -340,7 +343,10 @@ class Simulator:
             messages = self._due_messages() if emit else []
             if vehicle.steps >= target:
                 return messages
-            self._send(messages)
+            if messages:  # a step passed on the way (the loop woke late): out at once, and counted late
+                self._send(messages)
+                t0, s0, steps_per_s = self._grid
+                self._send_timing.observe(self._clock() - (t0 + (vehicle.steps - s0) / steps_per_s))
             event = self._next_event_step(telemetry=emit)
             stop_at = target if event is None else min(target, max(event, vehicle.steps + 1))
             vehicle.step(stop_at - vehicle.steps)

@@ -350,3 +350,46 @@ def test_a_command_read_while_a_frame_waits_applies_from_that_frames_step():
     new = {t: pwm for t, pwm in servo.items() if t > t_cmd_us}
     assert new and set(new.values()) == {_pwm(0.3)}
     assert len(set(old.values())) == 1 and servo[t_cmd_us] not in new.values()  # not retroactive
+
+
+def test_frames_sent_while_catching_up_after_a_stall_are_counted_late():
+    # One 100 ms stall of the loop (in its housekeeping): the telemetry instants it passed go out at once when
+    # it catches up, and the send figures must count them, late, with the stall in their maximum.
+    peer = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    peer.bind(("127.0.0.1", 0))
+    try:
+        with Simulator(SimConfig(turbulence="off", sensor_noise=False, actuator_lags=False)) as sim:
+            real = sim._sock
+            attitude: set[int] = set()
+            parser = mavlink.MAVLink(None)
+
+            class _Counting:  # a recording double around the real socket
+                def sendto(self, data, address):
+                    for msg in parser.parse_buffer(data) or []:
+                        if msg.get_type() == "ATTITUDE":
+                            attitude.add(msg.time_boot_ms)
+                    return real.sendto(data, address)
+
+                def __getattr__(self, name):
+                    return getattr(real, name)
+
+            sim._sock = _Counting()
+            mav = mavlink.MAVLink(None, srcSystem=255, srcComponent=191)
+            peer.sendto(mav.heartbeat_encode(18, 8, 0, 0, 0).pack(mav), ("127.0.0.1", sim.port))
+            start = time.monotonic()
+            stalled: list[bool] = []
+
+            def housekeeping() -> None:
+                if not stalled and time.monotonic() - start > 0.5:
+                    stalled.append(True)
+                    time.sleep(0.1)
+
+            sim.run(lambda: time.monotonic() - start > 1.0, housekeeping=housekeeping)
+            sim._sock = real
+            sends = sim.stats()["realtime_sends"]
+    finally:
+        peer.close()
+    assert stalled
+    assert sends["frames"] >= len(attitude) > 0  # every ATTITUDE instant sent is a counted frame
+    assert sends["late_frames"] >= 3  # ATTITUDE alone is at 50 Hz by default: the stall passed several instants
+    assert sends["lateness_max_us"] >= 50_000
