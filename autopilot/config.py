@@ -45,6 +45,7 @@ Real-time keys (README, "The loop"; :mod:`autopilot.scheduler`)::
     spin_max_us = 300.0                 # the learned margin's cap (and at most a fifth of the period)
     cpu_dma_latency_us = 0              # hold the machine's CPU idle wake-up latency (root; default: leave it)
     align_to_telemetry = true           # once, put the deadlines just after the telemetry's arrival phase
+    tick_on_telemetry = true            # aligned: a tick runs as soon as its fresh telemetry is in
 """
 
 from __future__ import annotations
@@ -210,6 +211,10 @@ class FlyConfig:
     once, after 1.5 s, delay the deadline grid to just after the telemetry's
     arrival phase (:class:`autopilot.scheduler.PhaseAligner`), so a sample
     waits ~0.1 ms plus its scatter for its tick instead of up to a period.
+    ``tick_on_telemetry``: once aligned, the spin before each deadline
+    covers the telemetry's arrival window and reads the link; the tick runs
+    as soon as fresh airspeed and pitch are both in, at most that window
+    before its deadline, else at the deadline.
     """
 
     connect: str | None = None
@@ -248,6 +253,7 @@ class FlyConfig:
     spin_max_us: float = 300.0
     cpu_dma_latency_us: int | None = None
     align_to_telemetry: bool = True
+    tick_on_telemetry: bool = True
     controller_sha256: str | None = None
     signing_key: str | None = None
     signing_link_id: int = 0
@@ -303,6 +309,7 @@ class FlyConfig:
             object.__setattr__(self, "cpu_affinity", tuple(cpus))
         _check_bool("spin_adaptive", self.spin_adaptive)
         _check_bool("align_to_telemetry", self.align_to_telemetry)
+        _check_bool("tick_on_telemetry", self.tick_on_telemetry)
         _check_number("spin_max_us", self.spin_max_us, 0.0, 5000.0, open_lo=True)
         if self.cpu_dma_latency_us is not None:
             _check_int("cpu_dma_latency_us", self.cpu_dma_latency_us, 0, CPU_DMA_LATENCY_MAX_US)

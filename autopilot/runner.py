@@ -40,6 +40,7 @@ from autopilot.bridge import Bridge, TickOutput
 from autopilot.errors import LinkError
 from autopilot.recording import Recorder
 from autopilot.scheduler import (
+    SPIN_MAX_PERIOD_SHARE,
     LEVEL_INFO,
     LEVEL_WARNING,
     enter_realtime,
@@ -127,6 +128,7 @@ SERIES_FIELDS: dict[str, str] = {
     "compute_us": "f8",
     "telemetry_to_command_us": "f8",
     "overruns": "i8",
+    "early": "?",
 }
 #: Default bound of a flight's series: one hour at 100 Hz (about 47 MB).
 DEFAULT_MAX_SERIES_TICKS = 360_000
@@ -171,7 +173,9 @@ class FlightSeries:
         split = self.ticks % self.capacity
         return np.concatenate((array_[split:], array_[:split]))
 
-    def add(self, out: TickOutput, lateness_us: float, compute_us: float, t2c_us: float, overruns: int) -> None:
+    def add(
+        self, out: TickOutput, lateness_us: float, compute_us: float, t2c_us: float, overruns: int, early: bool = False
+    ) -> None:
         i = self.ticks % self.capacity
         a = self._arrays
         measured = out.measured if out.measured is not None else (math.nan, math.nan)
@@ -187,6 +191,7 @@ class FlightSeries:
         a["compute_us"][i] = compute_us
         a["telemetry_to_command_us"][i] = t2c_us
         a["overruns"][i] = overruns
+        a["early"][i] = early
         self.ticks += 1
         self.add_events(out)
 
@@ -204,7 +209,9 @@ class FlightResult:
     the first and last tick (in lockstep, frames flown per wall-clock second);
     in real time with ``align_to_telemetry``, from ``aligned_at_tick`` (the
     first tick on the delayed grid, see :class:`~autopilot.scheduler.PhaseAligner`)
-    to the last, since the one delay is a deliberate phase step, not drift.
+    to the last, since the delay is a deliberate phase step, not drift.
+    ``alignments`` counts them (more than one when the telemetry's phase
+    moved in flight; ``aligned_at_tick`` is then the latest).
     """
 
     ticks: int
@@ -216,6 +223,7 @@ class FlightResult:
     series: FlightSeries
     lockstep: bool
     aligned_at_tick: int | None = None
+    alignments: int = 0
 
 
 def _hello_encoder(bridge: Bridge) -> Any:
@@ -225,29 +233,36 @@ def _hello_encoder(bridge: Bridge) -> Any:
 class _Io:
     """The link, the recorder and the bridge, wired together for one flight."""
 
-    __slots__ = ("bridge", "link", "recorder", "clock", "reads", "aged")
+    __slots__ = ("bridge", "link", "recorder", "clock", "reads", "aged", "floor_ns")
 
     def __init__(self, bridge: Bridge, link: Any, recorder: Recorder, clock: Callable[[], int]) -> None:
         self.bridge, self.link, self.recorder, self.clock = bridge, link, recorder, clock
         self.reads = 0
         #: The link reports each datagram's age (kernel receive stamp): arrival = now - age.
         self.aged = hasattr(link, "last_read_age_ns")
+        #: No arrival is stamped before this (just after the last tick's snapshot): a packet read after a
+        #: tick counts as arrived after it, so replay feeds it to the next tick, as the flight did.
+        self.floor_ns = 0
 
     def drain(self) -> int:
         """Read everything waiting, stamping and recording each read; return how many."""
-        link, bridge, recorder, clock = self.link, self.bridge, self.recorder, self.clock
         count = 0
-        aged = self.aged
-        while count < _MAX_READS_PER_DRAIN:
-            data = link.read()
-            if not data:
-                break
-            arrival = clock() - link.last_read_age_ns if aged else clock()
-            recorder.record_raw(TOPIC_IN, arrival, data)
-            bridge.on_packet(data, arrival)
+        while count < _MAX_READS_PER_DRAIN and self.read_one():
             count += 1
-        self.reads += count
         return count
+
+    def read_one(self) -> bool:
+        """One non-blocking read, stamped (the kernel's arrival when the link has it), recorded and handed on."""
+        link = self.link
+        data = link.read()
+        if not data:
+            return False
+        now = self.clock()
+        arrival = max(now - link.last_read_age_ns, self.floor_ns) if self.aged else now
+        self.recorder.record_raw(TOPIC_IN, arrival, data)
+        self.bridge.on_packet(data, arrival)
+        self.reads += 1
+        return True
 
     def sleep(self, timeout_s: float) -> None:
         if self.link.wait_readable(timeout_s):
@@ -351,7 +366,7 @@ def fly(
     series = FlightSeries(min(math.ceil(duration_s * cfg.rate_hz) + 2, max_series_ticks))
     ended = "duration"
     wall_start = clock()
-    state: dict[str, Any] = {"ticks": 0, "overruns": 0, "flight_time_s": 0.0, "aligned_at_tick": None}
+    state: dict[str, Any] = {"ticks": 0, "overruns": 0, "flight_time_s": 0.0, "aligned_at_tick": None, "alignments": 0}
     try:
         wait_for_vehicle(io, cfg.heartbeat_wait_s, stop)
         wall_start = clock()
@@ -387,6 +402,7 @@ def fly(
         series=series,
         lockstep=cfg.lockstep,
         aligned_at_tick=aligned,
+        alignments=state["alignments"],
     )
 
 
@@ -399,11 +415,18 @@ def _finish_tick(
     sent_ns: int,
     overruns: int,
     on_tick: Callable[[TickOutput], None] | None,
+    *,
+    early_due_ns: int | None = None,
 ) -> None:
+    """Record the tick; ``early_due_ns``: it ran before its deadline, due when its telemetry came (lateness from there)."""
     payload, lateness_us, compute_us, t2c_us = _timing_record(out, deadline_ns, wake_ns, sent_ns, overruns)
+    payload["early"] = early_due_ns is not None
+    if early_due_ns is not None:
+        lateness_us = (wake_ns - early_due_ns) / 1e3
+        payload["lateness_us"] = lateness_us
     io.record(out)
     io.recorder.record(TOPIC_TIMING, out.tick_mono_ns, payload)
-    series.add(out, lateness_us, compute_us, t2c_us, overruns)
+    series.add(out, lateness_us, compute_us, t2c_us, overruns, early_due_ns is not None)
     if on_tick is not None:
         on_tick(out)
 
@@ -432,23 +455,53 @@ def _realtime_loop(
         deadlines.start(clock() + cfg.period_ns)
         aligner = telemetry_aligner(cfg) if cfg.align_to_telemetry else None
         duration_ns = round(duration_s * _NS_PER_S)
+        bridge = io.bridge
+        early_ok = False  # once aligned with tick_on_telemetry: a tick may run when its fresh telemetry is in
+        used_arrival: int | None = None
+        window_start = 0
+
+        def poll() -> bool:
+            # early only on telemetry that came in this tick's window: one that came before it is a sample
+            # the previous tick missed, and running on it at once would keep every tick a sample behind
+            io.read_one()
+            if not early_ok:
+                return False
+            fresh = bridge.fresh_telemetry_arrival(used_arrival)
+            return fresh is not None and fresh >= window_start
+
         while not stop:
             offset_ns = deadlines.index * deadlines.period_ns
             if offset_ns > duration_ns:
                 break
             deadline = deadlines.deadline_ns
-            wake = deadlines.wait(io.sleep)
+            window_start = deadline - deadlines.window_ns - deadlines.spin_ns
+            wake = deadlines.wait(io.sleep, poll)
             io.drain()
             tick_ns = clock()
-            out = io.bridge.tick(tick_ns, offset_ns / 1e9)
+            io.floor_ns = tick_ns + 1
+            early_due = None
+            if wake < deadline:  # early: due when the telemetry that completed its input arrived
+                early_due = min(deadline, bridge.fresh_telemetry_arrival(used_arrival) or deadline)
+            out = bridge.tick_command(tick_ns, offset_ns / 1e9)
             sent = io.send(out)
-            _finish_tick(io, series, out, deadline, wake, sent, deadlines.overruns, on_tick)
+            bridge.finish_tick(out)
+            _finish_tick(io, series, out, deadline, wake, sent, deadlines.overruns, on_tick, early_due_ns=early_due)
+            used_arrival = out.telemetry_arrival_mono_ns
             state["ticks"] += 1
             state["flight_time_s"] = out.flight_time_s
-            if aligner is not None and (delay_ns := aligner.observe(deadline, out.telemetry_arrival_mono_ns)) is not None:
-                deadlines.delay(delay_ns)
-                state["aligned_at_tick"] = aligner.aligned_at_tick
-                note(LEVEL_INFO if delay_ns or not aligner.reason else LEVEL_WARNING, aligner.describe())
+            if aligner is not None:
+                if (delay_ns := aligner.observe(deadline, out.telemetry_arrival_mono_ns)) is not None:
+                    deadlines.delay(delay_ns)
+                    state["aligned_at_tick"] = aligner.aligned_at_tick
+                    state["alignments"] = aligner.alignments
+                    if not aligner.reason:
+                        deadlines.window_ns = min(aligner.window_ns, round(SPIN_MAX_PERIOD_SHARE * deadlines.period_ns))
+                        early_ok = cfg.tick_on_telemetry
+                    note(LEVEL_INFO if delay_ns or not aligner.reason else LEVEL_WARNING, aligner.describe())
+                elif aligner.realigning and deadlines.window_ns:
+                    deadlines.window_ns = 0
+                    early_ok = False
+                    note(LEVEL_WARNING, aligner.describe())
             deadlines.advance()
             state["overruns"] = deadlines.overruns
         if deadlines.margin is not None:
@@ -502,8 +555,9 @@ def _lockstep_loop(
         if flight_time_s > duration_s:
             break
         tick_ns = clock()
-        out = bridge.tick(tick_ns, flight_time_s)
+        out = bridge.tick_command(tick_ns, flight_time_s)
         sent = io.send(out)
+        bridge.finish_tick(out)
         _finish_tick(io, series, out, arrival, tick_ns, sent, 0, on_tick)
         state["ticks"] += 1
         state["flight_time_s"] = flight_time_s

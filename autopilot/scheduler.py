@@ -186,6 +186,10 @@ class SpinMargin:
         )
 
 
+#: A spin stops polling the link this long before the deadline (reading a packet then could make the tick late).
+POLL_STOP_NS = 30_000
+
+
 class DeadlineClock:
     """Deadlines on a fixed grid with sleep-then-spin waits.
 
@@ -198,13 +202,16 @@ class DeadlineClock:
         with ``margin``, the margin's current value instead.
     quiet_ns:
         How long before the spin to stop reading the link (default 300 µs).
+
+    ``window_ns`` (0 until set, by the telemetry alignment) lengthens the
+    spin so that it covers the telemetry's expected arrivals.
     margin:
         A :class:`SpinMargin` that learns ``spin_ns`` from the waits (optional).
     clock:
         The monotonic clock in nanoseconds (default ``time.monotonic_ns``).
     """
 
-    __slots__ = ("period_ns", "spin_ns", "quiet_ns", "margin", "_clock", "start_ns", "index", "overruns")
+    __slots__ = ("period_ns", "spin_ns", "quiet_ns", "window_ns", "margin", "_clock", "start_ns", "index", "overruns")
 
     def __init__(
         self,
@@ -219,6 +226,7 @@ class DeadlineClock:
         self.margin = margin
         self.spin_ns = int(spin_ns) if margin is None else margin.spin_ns
         self.quiet_ns = int(quiet_ns)
+        self.window_ns = 0
         self._clock = clock
         self.start_ns = 0
         self.index = 0
@@ -238,17 +246,20 @@ class DeadlineClock:
         """Move the whole grid later by ``delay_ns`` (the next interval is that much longer)."""
         self.start_ns += int(delay_ns)
 
-    def wait(self, sleep: Callable[[float], None]) -> int:
+    def wait(self, sleep: Callable[[float], None], poll: Callable[[], bool] | None = None) -> int:
         """Wait for the current deadline; return the wake-up instant.
 
         ``sleep(seconds)`` is called while more than ``quiet_ns + spin_ns``
-        remain (it may return early, e.g. when a packet arrives); then
-        ``time.sleep`` to ``spin_ns`` before the deadline (its overshoot is
-        reported to the margin); the last stretch spins.
+        (plus ``window_ns``) remain (it may return early, e.g. when a packet
+        arrives); then ``time.sleep`` to that spin start (its overshoot is
+        reported to the margin); the last stretch spins. While spinning,
+        ``poll()`` (if given) is called until :data:`POLL_STOP_NS` before
+        the deadline: it reads at most one packet, and when it returns True
+        the tick's input is complete and the wait ends at once, early.
         """
         deadline = self.deadline_ns
         clock = self._clock
-        spin_ns = self.spin_ns
+        spin_ns = self.spin_ns + self.window_ns
         now = clock()
         busy_ns = self.quiet_ns + spin_ns
         while deadline - now > busy_ns:
@@ -259,6 +270,12 @@ class DeadlineClock:
             now = clock()
             if self.margin is not None:
                 self.margin.observe(now - (deadline - spin_ns))
+        if poll is not None:
+            last_poll = deadline - POLL_STOP_NS
+            while now < last_poll:
+                if poll():
+                    return clock()
+                now = clock()
         while now < deadline:
             now = clock()
         return now
@@ -281,7 +298,7 @@ class DeadlineClock:
 
 
 class PhaseAligner:
-    """Once, delay the deadline grid to just after the telemetry's arrival phase.
+    """Delay the deadline grid to just after the telemetry's arrival phase (once, or again when it moves).
 
     A vehicle that streams its telemetry at the loop rate sends each sample at
     a fixed phase of its own clock; a loop on another grid waits, on every
@@ -303,20 +320,42 @@ class PhaseAligner:
 
     One interval of the loop is then ``δ`` longer; the grid is fixed again
     from there (no drift): an achieved rate is to be measured from
-    :attr:`aligned_at_tick` on.
+    :attr:`aligned_at_tick` on. :attr:`window_ns` is then the span from the
+    earliest sample seen to the new deadlines, ``q(e) - min(e) + guard_ns``:
+    where the arrivals are expected before each deadline.
+
+    With ``realign_after``, it keeps watching: after that many new samples
+    in a row outside ``[-(window_ns + guard_ns), 0]`` of their tick's
+    deadline (the vehicle restarted its stream, its clock drifted, or its
+    sends fell behind), :attr:`realigning` is set, it collects ``samples``
+    phases again and returns one new delay (:attr:`alignments` counts them).
     """
 
-    __slots__ = ("period_ns", "settle_ticks", "samples", "quantile", "guard_ns", "_phases", "_last_arrival",
-                 "_ticks", "aligned_at_tick", "delay_ns", "scatter_ns", "reason")
+    __slots__ = ("period_ns", "settle_ticks", "samples", "quantile", "guard_ns", "realign_after", "_phases",
+                 "_last_arrival", "_ticks", "_misses", "aligned_at_tick", "alignments", "realigning", "delay_ns",
+                 "scatter_ns", "window_ns", "reason")
 
     def __init__(
-        self, period_ns: int, *, settle_ticks: int, samples: int, quantile: float = 0.99, guard_ns: int = 100_000
+        self,
+        period_ns: int,
+        *,
+        settle_ticks: int,
+        samples: int,
+        quantile: float = 0.99,
+        guard_ns: int = 100_000,
+        realign_after: int | None = None,
     ) -> None:
         if period_ns <= 0 or settle_ticks < 0 or samples < 4 or not 0.5 <= quantile < 1.0 or guard_ns < 0:
             raise AutopilotError(
                 f"phase aligner: period_ns {period_ns} > 0, settle_ticks {settle_ticks} >= 0, samples {samples} >= 4, "
                 f"quantile {quantile} in [0.5, 1), guard_ns {guard_ns} >= 0 required"
             )
+        if realign_after is not None and realign_after < 1:
+            raise AutopilotError(f"phase aligner: realign_after {realign_after} >= 1 (or None: align once) required")
+        self.realign_after = realign_after
+        self._misses = 0
+        self.alignments = 0
+        self.realigning = False
         self.period_ns = int(period_ns)
         self.settle_ticks = int(settle_ticks)
         self.samples = int(samples)
@@ -328,6 +367,7 @@ class PhaseAligner:
         self.aligned_at_tick: int | None = None
         self.delay_ns = 0
         self.scatter_ns = 0
+        self.window_ns = 0
         self.reason = ""
 
     @property
@@ -336,17 +376,22 @@ class PhaseAligner:
         return self.aligned_at_tick is not None
 
     def observe(self, deadline_ns: int, arrival_ns: int | None) -> int | None:
-        """Note one tick; the grid's delay in ns once (``None`` before and after)."""
+        """Note one tick; the grid's delay in ns when an alignment completes (``None`` otherwise)."""
         tick = self._ticks
         self._ticks += 1
-        if self.aligned_at_tick is not None:
-            return None
-        if tick >= self.settle_ticks and arrival_ns is not None and arrival_ns != self._last_arrival:
-            self._phases.append((arrival_ns - deadline_ns) % self.period_ns)
+        new = arrival_ns is not None and arrival_ns != self._last_arrival
         self._last_arrival = arrival_ns
+        if self.aligned_at_tick is not None and not self.realigning:
+            if new and not self.reason and self.realign_after is not None:
+                self._track(arrival_ns - deadline_ns)
+            return None
+        if tick >= self.settle_ticks and new:
+            self._phases.append((arrival_ns - deadline_ns) % self.period_ns)
         if len(self._phases) < self.samples:
             return None
         self.aligned_at_tick = tick + 1
+        self.alignments += 1
+        self.realigning = False
         period = self.period_ns
         angles = [2.0 * math.pi * p / period for p in self._phases]
         mean = math.atan2(sum(map(math.sin, angles)), sum(map(math.cos, angles))) % (2.0 * math.pi)
@@ -362,22 +407,63 @@ class PhaseAligner:
             )
             return 0
         self.delay_ns = int(round(mean_ns + late_ns + self.guard_ns)) % period
+        self.window_ns = int(round(late_ns - scatter[0] + self.guard_ns))
         return self.delay_ns
+
+    def _track(self, offset_ns: int) -> None:
+        """Aligned: a new sample ``offset_ns`` from its tick's deadline; lost after ``realign_after`` misses in a row.
+
+        A sample belongs in ``[-(window_ns + guard_ns), 0]`` (the window before the deadline, with a guard); one
+        after the deadline (a positive offset, once wrapped into half a period) or further ahead is a miss. Lost,
+        the aligner collects ``samples`` phases again and returns one new delay.
+        """
+        period = self.period_ns
+        offset = (offset_ns + period // 2) % period - period // 2
+        if 0 < offset or offset < -(self.window_ns + self.guard_ns):
+            self._misses += 1
+        else:
+            self._misses = 0
+        if self._misses >= self.realign_after:
+            self._misses = 0
+            self._phases = []
+            self.realigning = True
 
     def describe(self) -> str:
         """One line for the run's events."""
         if self.reason:
             return f"tick grid not aligned to the telemetry: {self.reason}"
+        if self.realigning:
+            return (
+                f"telemetry off its aligned phase for {self.realign_after} samples in a row: aligning again "
+                f"(from {self.samples} new samples)"
+            )
+        again = "" if self.alignments <= 1 else f" (alignment {self.alignments})"
         return (
-            f"tick grid aligned to the telemetry at tick {self.aligned_at_tick}: deadlines {self.delay_ns / 1e3:.0f} µs "
-            f"later, {self.guard_ns / 1e3:.0f} µs after the {self.quantile:.0%} arrival (scatter {self.scatter_ns / 1e3:.0f} µs)"
+            f"tick grid aligned to the telemetry{again} at tick {self.aligned_at_tick}: deadlines {self.delay_ns / 1e3:.0f} µs "
+            f"later, {self.guard_ns / 1e3:.0f} µs after the {self.quantile:.0%} arrival (scatter {self.scatter_ns / 1e3:.0f} µs; "
+            f"arrivals from {self.window_ns / 1e3:.0f} µs before a deadline)"
         )
 
 
+#: The aligner's guard after the 99 % arrival: a deadline-driven tick needs little; one that runs on its
+#: telemetry's arrival (``tick_on_telemetry``) needs room to read and decode it before the deadline
+#: (50-120 µs for two datagrams with the caches cold after a sleep, on a virtual machine).
+ALIGN_GUARD_NS = 100_000
+ALIGN_GUARD_ON_TELEMETRY_NS = 250_000
+
+
 def telemetry_aligner(config: Any) -> PhaseAligner:
-    """The :class:`PhaseAligner` of a ``FlyConfig``: settle 1 s (the stream at the loop rate), then 0.5 s of samples."""
+    """The :class:`PhaseAligner` of a ``FlyConfig``: settle 1 s (the stream at the loop rate), then 0.5 s of samples;
+    aligned again after a quarter second (at least 8 samples) of telemetry off its phase."""
     rate = config.rate_hz
-    return PhaseAligner(config.period_ns, settle_ticks=round(rate), samples=max(16, round(rate / 2)))
+    guard_ns = ALIGN_GUARD_ON_TELEMETRY_NS if config.tick_on_telemetry else ALIGN_GUARD_NS
+    return PhaseAligner(
+        config.period_ns,
+        settle_ticks=round(rate),
+        samples=max(16, round(rate / 2)),
+        guard_ns=guard_ns,
+        realign_after=max(8, round(rate / 4)),
+    )
 
 
 def enable_sched_fifo(priority: int) -> None:

@@ -93,6 +93,19 @@ def _sim(rate_hz: float, *, lockstep: bool) -> SimConfig:
     )
 
 
+#: ``--pin`` (default with two CPUs or more): the simulator's process on the first CPU, the flying thread on the last.
+PIN = {"on": False}
+
+
+def _pin_sim(sim) -> None:
+    if PIN["on"]:
+        os.sched_setaffinity(sim.pid, {0})
+
+
+def _loop_cpus() -> tuple[int, ...] | None:
+    return (os.cpu_count() - 1,) if PIN["on"] else None
+
+
 def _pct(values: np.ndarray, q: float) -> float:
     values = values[np.isfinite(values)]
     return float(np.percentile(values, q)) if len(values) else float("nan")
@@ -152,22 +165,29 @@ def run_this_loop(
 ) -> dict[str, float]:
     scenario = parse_scenario_toml(HOLD, source="hold")
     config = FlyConfig(
-        rate_hz=rate_hz, heartbeat_wait_s=30.0, sched_policy=sched_policy, cpu_dma_latency_us=cpu_dma_latency_us
+        rate_hz=rate_hz, heartbeat_wait_s=30.0, sched_policy=sched_policy, cpu_dma_latency_us=cpu_dma_latency_us,
+        cpu_affinity=_loop_cpus(),
     )
     tick_cpu = _TickCpu()
     with run_simulator_process(_sim(rate_hz, lockstep=False)) as sim:
+        _pin_sim(sim)
         bridge = Bridge(controller, scenario, config)
         with MavlinkLink(sim.connect_url) as link:
             result = fly(bridge, link, NullRecorder(), duration_s=duration_s, on_tick=tick_cpu)
     s = result.series
     ticks = np.asarray(s.tick_mono_ns, dtype=np.int64)
     cpu_s, wall_s = tick_cpu.cpu_and_wall_s()
-    # rate and telemetry-to-command from the first tick on the aligned grid (the one deliberate phase step excluded)
+    # rate and telemetry-to-command from the first tick on the (last) aligned grid: the deliberate phase steps excluded
     steady = result.aligned_at_tick or 0
+    early = np.asarray(s.early, dtype=bool)
+    lateness = np.asarray(s.lateness_us)
     row = _row(
-        "this loop", rate_hz, np.asarray(s.lateness_us), ticks, result.overruns, cpu_s, wall_s,
+        "this loop", rate_hz, lateness[~early], ticks, result.overruns, cpu_s, wall_s,
         np.asarray(s.telemetry_to_command_us)[steady:], rate_ticks_ns=ticks[steady:],
     )
+    row["early_pct"] = 100.0 * early[steady:].mean() if len(early) > steady else float("nan")
+    row["react_p50_us"], row["react_p99_us"] = _pct(lateness[early], 50), _pct(lateness[early], 99)
+    row["alignments"] = result.alignments
     row["aligned_at_tick"] = steady
     row["policy"] = tick_cpu.policy
     row["config"] = f"sched_policy={sched_policy}" + ("" if cpu_dma_latency_us is None else f",dma={cpu_dma_latency_us}")
@@ -182,6 +202,9 @@ def run_naive_loop(controller, rate_hz: float, duration_s: float) -> dict[str, f
     config = FlyConfig(rate_hz=rate_hz, heartbeat_wait_s=30.0)
     period_s = 1.0 / rate_hz
     with run_simulator_process(_sim(rate_hz, lockstep=False)) as sim:
+        _pin_sim(sim)
+        if PIN["on"]:
+            os.sched_setaffinity(0, set(_loop_cpus()))
         bridge = Bridge(controller, scenario, config)
         with MavlinkLink(sim.connect_url) as link:
             io = _Io(bridge, link, NullRecorder(), time.monotonic_ns)
@@ -212,8 +235,12 @@ def run_naive_loop(controller, rate_hz: float, duration_s: float) -> dict[str, f
     row = _row(
         "naive sleep", rate_hz, np.array(lateness), np.array(ticks, dtype=np.int64), 0, cpu_s, wall_s, np.array(t2c)
     )
+    if PIN["on"]:
+        os.sched_setaffinity(0, set(range(os.cpu_count())))
     row["policy"] = tick_cpu.policy
     row["config"] = "time.sleep"
+    row["early_pct"] = row["react_p50_us"] = row["react_p99_us"] = float("nan")
+    row["alignments"] = 0
     row["spin_us"] = float("nan")
     row["steal_pct"] = steal_pct
     return row
@@ -288,7 +315,13 @@ def main() -> int:
         "--cpu-dma-latency", type=int, default=None, metavar="US",
         help="the default rows with cpu_dma_latency_us = US (root; machine-wide while they run; off)",
     )
+    parser.add_argument(
+        "--pin", action=argparse.BooleanOptionalAction, default=(os.cpu_count() or 1) >= 2,
+        help="real-time rows: the simulator on the first CPU, the flying thread on the last "
+        "(default with two CPUs or more; --no-pin lets the kernel place them)",
+    )
     args = parser.parse_args()
+    PIN["on"] = bool(args.pin)
     duration_s = 5.0 if args.quick else 30.0
     controllers = {rate: _controller(rate) for rate in RATES_HZ}
     default_policy = "fifo" if args.sched_fifo else "auto"
@@ -303,11 +336,14 @@ def main() -> int:
     flight_s = 30.0 if args.quick else 120.0
     lock = [run_lockstep(*controllers[rate], rate, flight_s) for rate in (50.0, 100.0)]
 
+    placement = (f"simulator on CPU 0, flying thread on CPU {os.cpu_count() - 1}" if PIN["on"]
+                 else "placed by the kernel (--no-pin)")
     print(f"\nReal time against the simulator over UDP, {duration_s:g} s per run "
-          f"(policy: what the loop thread ran under):\n")
+          f"(policy: what the loop thread ran under; {placement}):\n")
     head = (f"{'loop':<12} {'config':<19} {'policy':<8} {'Hz':>5} {'ticks':>6} {'late p50':>9} {'p99':>8} {'p99.9':>8} "
             f"{'max':>8} {'achieved Hz':>12} {'err %':>8} {'overruns':>8} {'cpu/tick':>9} {'cpu %':>6} "
-            f"{'t2c p50':>8} {'t2c p99':>8} {'spin':>5} {'steal %':>7}")
+            f"{'t2c p50':>8} {'t2c p99':>8} {'early %':>7} {'react p50':>9} {'p99':>6} {'align':>5} {'spin':>5} "
+            f"{'steal %':>7}")
     print(head)
     print("-" * len(head))
     for r in rows:
@@ -315,12 +351,18 @@ def main() -> int:
             f"{r['loop']:<12} {r['config']:<19} {r['policy']:<8} {r['rate_hz']:>5.0f} {r['ticks']:>6} "
             f"{r['late_p50_us']:>9.1f} {r['late_p99_us']:>8.1f} {r['late_p999_us']:>8.1f} {r['late_max_us']:>8.0f} "
             f"{r['achieved_hz']:>12.4f} {r['rate_error_pct']:>8.4f} {r['overruns']:>8} {r['cpu_per_tick_us']:>9.1f} "
-            f"{r['cpu_pct']:>6.2f} {r['t2c_p50_us']:>8.0f} {r['t2c_p99_us']:>8.0f} {r['spin_us']:>5.0f} {r['steal_pct']:>7.2f}"
+            f"{r['cpu_pct']:>6.2f} {r['t2c_p50_us']:>8.0f} {r['t2c_p99_us']:>8.0f} {r['early_pct']:>7.1f} "
+            f"{r['react_p50_us']:>9.0f} {r['react_p99_us']:>6.0f} {r['alignments']:>5} {r['spin_us']:>5.0f} "
+            f"{r['steal_pct']:>7.2f}"
         )
-    print("(µs; lateness of this loop is wake minus the absolute deadline, of the naive loop wake minus the "
-          "instant it asked for; t2c includes the wait for the next tick; cpu from the first tick to the last;\n"
-          " this loop aligns its grid to the telemetry once, 1.5 s in (align_to_telemetry): its achieved rate and t2c "
-          "are from the first tick on the aligned grid, lateness and overruns from the start;\n"
+    print("(µs; lateness of this loop is timer wake minus the absolute deadline, over the ticks that waited for "
+          "their deadline; of the naive loop wake minus the instant it asked for;\n"
+          " early %: ticks run before their deadline once their fresh telemetry was in (tick_on_telemetry), react: "
+          "their wake minus that telemetry's arrival (reading and decoding it included);\n"
+          " t2c includes the wait for the next tick; cpu from the first tick to the last;\n"
+          " this loop aligns its grid to the telemetry 1.5 s in, and again when the phase moves (align: how many "
+          "times): its achieved rate and t2c are from the first tick on the last aligned grid, lateness and overruns "
+          "from the start;\n"
           " spin: the spin margin learned by the end; steal %: CPU time the hypervisor took from this machine's "
           "CPUs during the run, /proc/stat)")
     for config in dict.fromkeys(r["config"] for r in rows if r["loop"] == "this loop"):
@@ -342,9 +384,9 @@ def main() -> int:
         policies = sorted({r["policy"] for r in ours.values()})
         label = f"[{', '.join(policies)}; {config}]"
         goals += [
-            (f"{label} lateness p50 <= 5 µs at 100 and 400 Hz",
+            (f"{label} timer-wake lateness p50 <= 5 µs at 100 and 400 Hz",
              max(ours[100.0]["late_p50_us"], ours[400.0]["late_p50_us"]), 5.0),
-            (f"{label} lateness p99 <= 100 µs at 100 and 400 Hz",
+            (f"{label} timer-wake lateness p99 <= 100 µs at 100 and 400 Hz",
              max(ours[100.0]["late_p99_us"], ours[400.0]["late_p99_us"]), 100.0),
             (f"{label} achieved rate within 0.01 % (worst |error| %)",
              max(abs(r["rate_error_pct"]) for r in ours.values()), 0.01),

@@ -152,11 +152,18 @@ LOOP_TIMING = Channel(
             **_TICK_FIELDS,
             "deadline_mono_ns": _int("the tick's absolute deadline (lockstep: frame arrival)"),
             "wake_mono_ns": _int("when the loop woke for it"),
-            "lateness_us": _num("wake minus deadline"),
+            "lateness_us": _num("wake minus deadline (an early tick: wake minus its telemetry's arrival)"),
             "compute_us": _num("snapshot to command sent"),
             "telemetry_to_command_us": _opt_num("arrival of the freshest telemetry to command sent"),
             "overruns": _int("ticks missed so far"),
+            "early": {
+                "type": "boolean",
+                "description": "the tick ran before its deadline, once its fresh telemetry was in (lateness is then "
+                "from that arrival); not in logs of earlier versions",
+            },
         },
+        required=[*_TICK_FIELDS, "deadline_mono_ns", "wake_mono_ns", "lateness_us", "compute_us",
+                  "telemetry_to_command_us", "overruns"],
     ),
     "Per-tick scheduling: lateness, compute time, overruns",
 )

@@ -242,6 +242,18 @@ def test_drain_stamps_each_read_now_minus_its_age(paper, vehicle_encoder):
     assert bridge.vehicle_seen
 
 
+def test_a_read_after_a_tick_never_counts_as_arrived_before_it(paper, vehicle_encoder):
+    # Replay feeds a packet to the first tick whose snapshot is at or after its arrival: a packet the flight
+    # read after a tick's snapshot must not be stamped before that snapshot, whatever its kernel age says.
+    encoder = vehicle_encoder()
+    reads = [(encoder.vfr_hud(201.0), 2_000_000), (encoder.vfr_hud(201.5), 10)]
+    recorder = _Recorder()
+    io = _Io(_bridge(paper), _QueuedLink(reads), recorder, lambda: NOW_NS)
+    io.floor_ns = NOW_NS - 1_000_000 + 1  # a tick's snapshot was taken 1 ms ago
+    assert io.drain() == 2
+    assert [t for _, t, _ in recorder.raw] == [NOW_NS - 1_000_000 + 1, NOW_NS - 10]
+
+
 def test_drain_of_a_link_without_ages_stamps_at_the_read(paper, vehicle_encoder):
     frames = [vehicle_encoder().hil_state(20_000, 201.0, 0.04)]
     bridge, recorder = _bridge(paper), _Recorder()

@@ -88,12 +88,15 @@ def test_the_key_is_in_the_config_file():
         parse_config_toml('align_to_telemetry = "yes"\n', source="b.toml")
 
 
-@pytest.mark.parametrize("align", [True, False])
-def test_a_real_time_flight_aligns_its_grid_once_when_asked(paper, list_recorder, align):
+@pytest.mark.parametrize(("align", "on_telemetry"), [(True, True), (True, False), (False, True)])
+def test_a_real_time_flight_aligns_its_grid_when_asked(paper, list_recorder, align, on_telemetry):
     from hil import SimConfig, run_simulator_process
 
     scenario = parse_scenario_toml("name = 'hold'\nduration_s = 2.5\n", source="hold")
-    config = FlyConfig(rate_hz=50.0, heartbeat_wait_s=20.0, sched_policy="other", align_to_telemetry=align)
+    config = FlyConfig(
+        rate_hz=50.0, heartbeat_wait_s=20.0, sched_policy="other", align_to_telemetry=align,
+        tick_on_telemetry=on_telemetry,
+    )
     with run_simulator_process(SimConfig(turbulence="off", sensor_noise=False)) as sim:
         bridge = Bridge(paper.controller, scenario, config)
         with MavlinkLink(sim.connect_url) as link:
@@ -101,8 +104,69 @@ def test_a_real_time_flight_aligns_its_grid_once_when_asked(paper, list_recorder
     assert result.ended == "duration"
     events = [p["message"] for _, p in list_recorder.topic("/events") if p["name"] == "realtime"]
     aligned = [m for m in events if "tick grid" in m]
+    timing = [p for _, p in list_recorder.topic("/loop_timing")]
+    early = [p for p in timing if p["early"]]
     if align:
-        assert len(aligned) == 1 and aligned[0].startswith("tick grid aligned to the telemetry at tick")
+        # once, or again if the phase moved on a busy machine; every alignment says so
+        assert aligned[0].startswith("tick grid aligned to the telemetry at tick")
+        assert len([m for m in aligned if m.startswith("tick grid aligned")]) == result.alignments >= 1
         assert result.aligned_at_tick >= 50 + 25  # 1 s to settle, then 25 new samples
     else:
-        assert aligned == [] and result.aligned_at_tick is None
+        assert aligned == [] and result.aligned_at_tick is None and result.alignments == 0
+    if align and on_telemetry:
+        assert early, "no tick ran on its telemetry's arrival"
+        assert min(p["tick"] for p in early) >= 50 + 25  # never before the grid is aligned
+        for p in early:  # before its deadline, after the telemetry that completed its input
+            assert p["wake_mono_ns"] < p["deadline_mono_ns"] and p["lateness_us"] >= 0.0
+            assert p["telemetry_to_command_us"] >= p["compute_us"]
+    else:
+        assert early == []
+
+
+def _aligned(window_phase_ns: int = 2_000_000, **kwargs) -> tuple[PhaseAligner, int]:
+    """An aligner aligned on a steady stream (phases around ``window_phase_ns``); returns it and its delay."""
+    aligner = PhaseAligner(PERIOD, settle_ticks=0, samples=32, guard_ns=250_000, realign_after=8, **kwargs)
+    rng = random.Random(7)
+    delay, _ = _feed(aligner, [window_phase_ns + rng.randrange(-20_000, 20_000) for _ in range(32)])
+    assert delay is not None and aligner.alignments == 1
+    return aligner, delay
+
+
+def test_the_window_runs_from_the_earliest_sample_to_the_deadline():
+    aligner, delay = _aligned()
+    # spread of the samples (at most 40 µs) plus the guard: where arrivals are expected before each deadline
+    assert 250_000 <= aligner.window_ns <= 250_000 + 40_000
+    assert "arrivals from" in aligner.describe()
+
+
+def test_a_moved_stream_is_aligned_again_after_realign_after_misses_in_a_row():
+    aligner, delay = _aligned()
+    deadline = 100 * PERIOD
+    arrival_phase = -150_000  # in the window: 150 µs before each deadline
+    for k in range(50):
+        assert aligner.observe(deadline + k * PERIOD, deadline + k * PERIOD + arrival_phase) is None
+    assert not aligner.realigning
+    # 7 misses (after the deadline), one sample back in the window, 7 more misses: still aligned
+    base = deadline + 50 * PERIOD
+    for k in range(15):
+        phase = arrival_phase if k == 7 else 400_000
+        assert aligner.observe(base + k * PERIOD, base + k * PERIOD + phase) is None
+    assert not aligner.realigning
+    # the 8th miss in a row: collect again, then one new delay
+    base += 15 * PERIOD
+    assert aligner.observe(base, base + 400_000) is None
+    assert aligner.realigning and "aligning again" in aligner.describe()
+    outs = [aligner.observe(base + k * PERIOD, base + k * PERIOD - PERIOD + 3_000_000) for k in range(1, 33)]
+    new = [o for o in outs if o is not None]
+    assert len(new) == 1 and aligner.alignments == 2 and not aligner.realigning
+    assert "(alignment 2)" in aligner.describe()
+
+
+def test_without_realign_after_the_alignment_is_once():
+    aligner = PhaseAligner(PERIOD, settle_ticks=0, samples=16)
+    _feed(aligner, [1_000_000] * 16)
+    for k in range(100):  # every sample off its phase: nothing happens
+        assert aligner.observe((50 + k) * PERIOD, (50 + k) * PERIOD + 5_000_000) is None
+    assert aligner.alignments == 1 and not aligner.realigning
+    with pytest.raises(AutopilotError, match="realign_after"):
+        PhaseAligner(PERIOD, settle_ticks=0, samples=16, realign_after=0)

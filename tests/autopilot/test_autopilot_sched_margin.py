@@ -17,7 +17,7 @@ import pytest
 
 from autopilot.config import FlyConfig
 from autopilot.errors import AutopilotError
-from autopilot.scheduler import SPIN_MAX_PERIOD_SHARE, DeadlineClock, SpinMargin, loop_deadlines
+from autopilot.scheduler import POLL_STOP_NS, SPIN_MAX_PERIOD_SHARE, DeadlineClock, SpinMargin, loop_deadlines
 
 BIN_NS = 5_000
 GUARD_NS = 30_000
@@ -175,3 +175,31 @@ def test_margin_describes_what_it_learned_from() -> None:
         margin.observe(900_000)
     margin.update()
     assert margin.spin_ns == 300_000 and "(beyond the cap)" in margin.describe()
+
+
+def test_deadline_clock_polls_through_the_spin_and_its_window_and_may_end_early(monkeypatch) -> None:
+    fake = _FakeTime([0])
+    monkeypatch.setattr(time, "sleep", fake.sleep)
+    clock = DeadlineClock(10_000_000, spin_ns=100_000, quiet_ns=300_000, clock=fake.clock)
+    clock.window_ns = 250_000
+    clock.start(fake.clock() + 10_000_000)
+    deadline = clock.deadline_ns
+    polled: list[int] = []
+
+    def poll() -> bool:  # the tick's telemetry is in 200 µs before the deadline
+        polled.append(fake.now_ns)
+        return fake.now_ns >= deadline - 200_000
+
+    def link_sleep(seconds: float) -> None:
+        fake.now_ns += math.ceil(seconds * 1e9)
+
+    woke = clock.wait(link_sleep, poll)
+    # polling began where the spin begins, window plus margin before the deadline, and ended the wait early
+    assert deadline - 350_000 <= polled[0] <= deadline - 349_000
+    assert deadline - 200_000 <= woke < deadline - 199_000
+    clock.advance()
+    deadline = clock.deadline_ns
+    polled.clear()
+    assert clock.wait(link_sleep, lambda: polled.append(fake.now_ns) is not None and False) >= deadline
+    # never polled in the last POLL_STOP_NS (a read there could make the tick late)
+    assert polled and max(polled) < deadline - POLL_STOP_NS

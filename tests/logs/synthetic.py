@@ -183,6 +183,7 @@ def record_synthetic_run(
                 "compute_us": 150.0 + float(abs(rng.normal(0.0, 10.0))),
                 "telemetry_to_command_us": 350.0 + float(abs(rng.normal(0.0, 10.0))),
                 "overruns": overruns,
+                "early": k % 3 != 0,
             },
         )
     return n
