@@ -1,17 +1,22 @@
 """The runners: I/O and scheduling around the pure :class:`~autopilot.bridge.Bridge`.
 
 A runner reads the link without blocking, stamps each read with its
-monotonic arrival time, records it raw on ``/mavlink/in`` and hands it to
-``Bridge.on_packet``; at each tick it takes the snapshot instant
-``tick_mono_ns``, calls ``Bridge.tick``, sends the packets, records them on
-``/mavlink/out`` with their send time, then hands the tick's records and its
-``/loop_timing`` to the recorder (which never waits). Nothing else: every
-decision is the bridge's, so replay can re-execute it.
+monotonic arrival time (the kernel's receive stamp where the link has it,
+never before the last tick's snapshot), records it raw on ``/mavlink/in``
+and hands it to ``Bridge.on_packet``; at each tick it takes the snapshot
+instant ``tick_mono_ns``, calls ``Bridge.tick_command``, sends the packets,
+calls ``Bridge.finish_tick``, records the packets on ``/mavlink/out`` with
+their send time, then hands the tick's records and its ``/loop_timing`` to
+the recorder (which never waits). Nothing else: every decision is the
+bridge's, so replay can re-execute it.
 
 * Real time (:func:`fly`, ``lockstep=False``): ticks on absolute monotonic
   deadlines (:class:`~autopilot.scheduler.DeadlineClock`), flight time
   ``k * period``; while waiting it sleeps in ``select`` on the link so
-  packets are read (and stamped) as they arrive.
+  packets are read as they arrive, and reads the link as it spins. Once the
+  grid is aligned to the telemetry (``align_to_telemetry``), a tick whose
+  fresh airspeed and pitch both came in its window runs at once, before its
+  deadline (``tick_on_telemetry``).
 * Lockstep (``lockstep=True``): one tick per ``HIL_STATE_QUATERNION`` (the end
   of a simulator frame), flight time = its ``time_usec`` minus the first
   frame's.

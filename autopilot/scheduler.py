@@ -186,8 +186,9 @@ class SpinMargin:
         )
 
 
-#: A spin stops polling the link this long before the deadline (reading a packet then could make the tick late).
-POLL_STOP_NS = 30_000
+#: A spin stops polling the link this long before the deadline: reading and decoding a datagram takes
+#: 50-150 µs with the caches cold after a sleep (virtual machine), and one started later would make the tick late.
+POLL_STOP_NS = 150_000
 
 
 class DeadlineClock:

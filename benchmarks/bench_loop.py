@@ -1,8 +1,9 @@
 """Benchmark of the fixed-rate loop against the real simulator over UDP.
 
-    PYTHONPATH=. python benchmarks/bench_loop.py            # 30 s per run (about 6 min)
+    PYTHONPATH=. python benchmarks/bench_loop.py            # 30 s per run (about 9 min)
     PYTHONPATH=. python benchmarks/bench_loop.py --quick    # 5 s per run
     PYTHONPATH=. python benchmarks/bench_loop.py --sched-fifo   # the default rows must get SCHED_FIFO
+    PYTHONPATH=. python benchmarks/bench_loop.py --no-pin   # let the kernel place simulator and loop
 
 Side by side, each against a fresh built-in simulator (``hil``, its own
 process, real time, telemetry requested at the loop rate):
@@ -14,33 +15,40 @@ process, real time, telemetry requested at the loop rate):
   "other"`` (what a user without the permission gets). Both have the 1 ns
   timer slack, the memory lock when permitted and the learned spin margin.
   The ``policy`` column is what the loop thread really ran under (read in
-  the loop at its first tick), and each goal is judged per policy, labelled;
+  the loop at its first tick), and each goal is judged per policy, labelled.
+  Once aligned to the telemetry, the default loop runs a tick as soon as
+  its fresh telemetry is in (``tick_on_telemetry``); a third config at 100
+  and 400 Hz (``deadlines``) turns that off, so every tick waits for its
+  deadline and the timer-wake goals are judged over whole runs;
 * a naive loop at the same rates: ``time.sleep(period)`` after each tick,
   same Bridge, same link, same reads, the normal policy.
 
-Per run: wake-up lateness p50/p99/p99.9/max (this loop: wake minus the
-absolute deadline; naive: wake minus the instant it asked to wake), achieved
-rate (ticks over the span of the tick instants) and its error, overruns
-(deadlines skipped), CPU per tick and share of one core (process CPU time
-from the first tick to the last, no recorder; the one-off start of a flight,
-waiting for the vehicle and locking memory, about 20 ms, is not in it), and
-telemetry-to-command latency p50/p99 (arrival of the freshest measurement
-the tick used to the command sent; in real time this includes the wait for
-the next tick, up to one period). This loop aligns its deadline grid once to
-the telemetry's arrival phase, 1.5 s into the flight (``align_to_telemetry``,
-:class:`autopilot.scheduler.PhaseAligner`): that one step of up to a period
-is deliberate, so its achieved rate and telemetry-to-command figures are
-taken from the first tick on the aligned grid; lateness, overruns and CPU
-cover the whole run.
+With two CPUs or more (``--pin``, the default) the simulator's process runs
+on the first CPU and the flying thread on the last: on one machine a
+spinning SCHED_FIFO loop otherwise takes the CPU the simulator needs to send
+the next sample on time, which no real vehicle (its own hardware) does.
+
+Per run: wake-up lateness p50/p99/p99.9/max (this loop: timer wake minus the
+absolute deadline, over the ticks that waited for their deadline; naive:
+wake minus the instant it asked to wake), achieved rate (ticks over the
+span of the tick instants) and its error, overruns (deadlines skipped), CPU
+per tick and share of one core (process CPU time from the first tick to the
+last, no recorder; the one-off start of a flight, waiting for the vehicle
+and locking memory, about 20 ms, is not in it), telemetry-to-command
+latency p50/p99 (the kernel's arrival of the freshest measurement the tick
+used to the command sent; in real time this includes any wait for the
+tick), and for the ticks run on their telemetry their share and reaction
+(wake minus that telemetry's arrival: reading and decoding it). This loop
+aligns its deadline grid to the telemetry's arrival phase 1.5 s into the
+flight, and again if the phase moves (:class:`autopilot.scheduler.PhaseAligner`):
+those steps are deliberate, so its achieved rate and telemetry-to-command
+figures are taken from the first tick on the last aligned grid; lateness,
+overruns and CPU cover the whole run.
 
 Then lockstep with logging on (a real MCAP file): simulated seconds per
-wall-clock second at 50 and 100 Hz, and frame-to-command latency (arrival of
-the frame's HIL_STATE_QUATERNION to the answer sent): the loop's own
-processing, without the sampling wait. The 300 µs telemetry-to-command goal
-is judged both ways: in real time it includes the wait for the next deadline
-(after the grid is aligned to the telemetry, what remains is the
-simulator's send-time scatter, 0.3-0.7 ms on this VM); in lockstep it is
-the loop's processing alone.
+wall-clock second at 50 and 100 Hz, and frame-to-command latency (the
+kernel's arrival of the frame's HIL_STATE_QUATERNION to the answer sent):
+the loop's own processing, without a sampling wait.
 """
 
 from __future__ import annotations
@@ -161,12 +169,18 @@ def _learned_spin_us(events) -> float:
 
 
 def run_this_loop(
-    controller, rate_hz: float, duration_s: float, *, sched_policy: str = "auto", cpu_dma_latency_us: int | None = None
+    controller,
+    rate_hz: float,
+    duration_s: float,
+    *,
+    sched_policy: str = "auto",
+    cpu_dma_latency_us: int | None = None,
+    tick_on_telemetry: bool = True,
 ) -> dict[str, float]:
     scenario = parse_scenario_toml(HOLD, source="hold")
     config = FlyConfig(
         rate_hz=rate_hz, heartbeat_wait_s=30.0, sched_policy=sched_policy, cpu_dma_latency_us=cpu_dma_latency_us,
-        cpu_affinity=_loop_cpus(),
+        cpu_affinity=_loop_cpus(), tick_on_telemetry=tick_on_telemetry,
     )
     tick_cpu = _TickCpu()
     with run_simulator_process(_sim(rate_hz, lockstep=False)) as sim:
@@ -190,7 +204,10 @@ def run_this_loop(
     row["alignments"] = result.alignments
     row["aligned_at_tick"] = steady
     row["policy"] = tick_cpu.policy
-    row["config"] = f"sched_policy={sched_policy}" + ("" if cpu_dma_latency_us is None else f",dma={cpu_dma_latency_us}")
+    row["config"] = (
+        f"sched_policy={sched_policy}" + ("" if cpu_dma_latency_us is None else f",dma={cpu_dma_latency_us}")
+        + ("" if tick_on_telemetry else ",deadlines")
+    )
     row["settings"] = "; ".join(e[3] for e in s.events if e[1] == "realtime" and not e[3].startswith("spin margin"))
     row["spin_us"] = _learned_spin_us(s.events)
     row["steal_pct"] = tick_cpu.steal_pct()
@@ -276,7 +293,11 @@ def run_lockstep(controller, controller_text: str, rate_hz: float, flight_s: flo
         source="steps",
     )
     config = FlyConfig(rate_hz=rate_hz, lockstep=True, heartbeat_wait_s=30.0)
+    if PIN["on"]:
+        config = FlyConfig(rate_hz=rate_hz, lockstep=True, heartbeat_wait_s=30.0, cpu_affinity=_loop_cpus())
+        os.sched_setaffinity(0, set(_loop_cpus()))  # the runner applies cpu_affinity in real time only
     with tempfile.TemporaryDirectory() as folder, run_simulator_process(_sim(rate_hz, lockstep=True)) as sim:
+        _pin_sim(sim)
         bridge = Bridge(controller, scenario, config)
         recorder = McapRecorder.create(
             Path(folder) / "bench.mcap",
@@ -289,6 +310,8 @@ def run_lockstep(controller, controller_text: str, rate_hz: float, flight_s: flo
         finally:
             recorder.close()
         size = (Path(folder) / "bench.mcap").stat().st_size
+    if PIN["on"]:
+        os.sched_setaffinity(0, set(range(os.cpu_count())))
     compute = np.asarray(result.series.compute_us)
     # Lockstep lateness is frame arrival to tick snapshot; with compute (snapshot to sent) it is frame to command.
     frame_to_command = np.asarray(result.series.lateness_us) + compute
@@ -331,6 +354,10 @@ def main() -> int:
             controllers[rate][0], rate, duration_s, sched_policy=default_policy, cpu_dma_latency_us=args.cpu_dma_latency
         ))
         rows.append(run_this_loop(controllers[rate][0], rate, duration_s, sched_policy="other"))
+        if rate in (100.0, 400.0):  # every tick on its deadline: the timer-wake goals over whole runs
+            rows.append(run_this_loop(
+                controllers[rate][0], rate, duration_s, sched_policy=default_policy, tick_on_telemetry=False
+            ))
         rows.append(run_naive_loop(controllers[rate][0], rate, duration_s))
         print(f"  done {rate:g} Hz", file=sys.stderr)
     flight_s = 30.0 if args.quick else 120.0

@@ -24,7 +24,9 @@ from typing import Any
 WINDOW = 1024
 #: The lead is recomputed every this many frames.
 UPDATE_EVERY = 128
-#: Margin above the needed lead's 99.5th percentile.
+#: The quantile of the needed leads the lead covers.
+QUANTILE = 0.995
+#: Margin above that quantile.
 GUARD_S = 100e-6
 #: The shortest lead (a wake-up alone takes about this long on a virtual machine).
 MIN_LEAD_S = 200e-6
@@ -53,7 +55,7 @@ class SendLead:
         self._needed.append(needed_s)
         self._count += 1
         if self._count % UPDATE_EVERY == 0 and len(self._needed) >= UPDATE_EVERY:
-            wanted = _quantile(list(self._needed), 0.995) + GUARD_S
+            wanted = _quantile(list(self._needed), QUANTILE) + GUARD_S
             self.lead_s = min(self.maximum_s, max(MIN_LEAD_S, min(wanted, self.maximum_s)))
 
 

@@ -63,7 +63,7 @@ FIELDS: dict[str, tuple[str, ...]] = {
     SETPOINT.topic: (*_TICK, *(f for _, f, _, _ in CHANNELS)),
     CONTROLLER_STATE.topic: (*_TICK, *(m for _, _, m, _ in CHANNELS)),
     COMMAND.topic: (*_TICK, "engaged", *(x for a in ACTUATORS for x in a[1:4])),
-    LOOP_TIMING.topic: (*TIMING_FIELDS, "overruns"),
+    LOOP_TIMING.topic: (*TIMING_FIELDS, "overruns", "early"),
     EVENTS.topic: ("name", "level", "message"),
 }
 PERCENTILES = (50.0, 90.0, 99.0, 99.9, 100.0)
@@ -337,6 +337,9 @@ def _timing(timing: Mapping[str, np.ndarray] | None) -> dict[str, Any] | None:
         out[field] = {_label(p): float(v) for p, v in zip(PERCENTILES, np.percentile(x, PERCENTILES))}
     if "overruns" in timing:
         out["overruns"] = int(np.max(timing["overruns"]))
+    early = timing.get("early")
+    if early is not None and len(early) and all(isinstance(v, (bool, np.bool_)) for v in early[:1]):
+        out["early_ticks"] = int(np.count_nonzero(np.asarray(early, dtype=bool)))  # logs of earlier versions: absent
     return out
 
 

@@ -163,7 +163,8 @@ def format_analysis(result: dict[str, Any]) -> str:
     if timing is None:
         lines.append("loop timing     not recorded")
     else:
-        lines.append(f"loop timing     {timing['ticks']} ticks, {timing.get('overruns', 0)} overruns (us)")
+        early = f", {timing['early_ticks']} run on their telemetry" if "early_ticks" in timing else ""
+        lines.append(f"loop timing     {timing['ticks']} ticks, {timing.get('overruns', 0)} overruns{early} (us)")
         for field in ("lateness_us", "compute_us", "telemetry_to_command_us"):
             pct = timing.get(field)
             if pct:

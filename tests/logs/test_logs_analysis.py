@@ -129,6 +129,13 @@ def test_analysis_of_a_known_run() -> None:
     timing = result["loop_timing"]
     assert timing["lateness_us"]["max"] == 699.0 and timing["lateness_us"]["p50"] == pytest.approx(349.5)
     assert timing["telemetry_to_command_us"] is None
+    assert "early_ticks" not in timing  # a log of an earlier version has no early field
+
+
+def test_ticks_run_on_their_telemetry_are_counted() -> None:
+    arrays = _arrays(700, 0.01)
+    arrays["/loop_timing"]["early"] = np.arange(700) % 4 != 0
+    assert analyze_arrays(arrays)["loop_timing"]["early_ticks"] == 525
 
 
 def test_a_ramp_is_one_transition() -> None:
