@@ -45,6 +45,7 @@ from autopilot.bridge import Bridge, TickOutput
 from autopilot.errors import LinkError
 from autopilot.recording import Recorder
 from autopilot.scheduler import (
+    POLL_STOP_NS,
     SPIN_MAX_PERIOD_SHARE,
     LEVEL_INFO,
     LEVEL_WARNING,
@@ -502,9 +503,11 @@ def _realtime_loop(
                     if not aligner.reason:
                         deadlines.window_ns = min(aligner.window_ns, round(SPIN_MAX_PERIOD_SHARE * deadlines.period_ns))
                         early_ok = cfg.tick_on_telemetry
+                        deadlines.poll_stop_ns = 0 if early_ok else POLL_STOP_NS
                     note(LEVEL_INFO if delay_ns or not aligner.reason else LEVEL_WARNING, aligner.describe())
                 elif aligner.realigning and deadlines.window_ns:
                     deadlines.window_ns = 0
+                    deadlines.poll_stop_ns = POLL_STOP_NS
                     early_ok = False
                     note(LEVEL_WARNING, aligner.describe())
             deadlines.advance()

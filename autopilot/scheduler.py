@@ -205,14 +205,20 @@ class DeadlineClock:
         How long before the spin to stop reading the link (default 300 µs).
 
     ``window_ns`` (0 until set, by the telemetry alignment) lengthens the
-    spin so that it covers the telemetry's expected arrivals.
+    spin so that it covers the telemetry's expected arrivals;
+    ``poll_stop_ns`` (default :data:`POLL_STOP_NS`) is how long before the
+    deadline the spin stops reading the link (0 when the tick may run on its
+    telemetry: the datagram must be decoded before the tick either way).
     margin:
         A :class:`SpinMargin` that learns ``spin_ns`` from the waits (optional).
     clock:
         The monotonic clock in nanoseconds (default ``time.monotonic_ns``).
     """
 
-    __slots__ = ("period_ns", "spin_ns", "quiet_ns", "window_ns", "margin", "_clock", "start_ns", "index", "overruns")
+    __slots__ = (
+        "period_ns", "spin_ns", "quiet_ns", "window_ns", "poll_stop_ns", "margin", "_clock", "start_ns", "index",
+        "overruns",
+    )
 
     def __init__(
         self,
@@ -228,6 +234,7 @@ class DeadlineClock:
         self.spin_ns = int(spin_ns) if margin is None else margin.spin_ns
         self.quiet_ns = int(quiet_ns)
         self.window_ns = 0
+        self.poll_stop_ns = POLL_STOP_NS
         self._clock = clock
         self.start_ns = 0
         self.index = 0
@@ -254,7 +261,7 @@ class DeadlineClock:
         (plus ``window_ns``) remain (it may return early, e.g. when a packet
         arrives); then ``time.sleep`` to that spin start (its overshoot is
         reported to the margin); the last stretch spins. While spinning,
-        ``poll()`` (if given) is called until :data:`POLL_STOP_NS` before
+        ``poll()`` (if given) is called until ``poll_stop_ns`` before
         the deadline: it reads at most one packet, and when it returns True
         the tick's input is complete and the wait ends at once, early.
         """
@@ -272,7 +279,7 @@ class DeadlineClock:
             if self.margin is not None:
                 self.margin.observe(now - (deadline - spin_ns))
         if poll is not None:
-            last_poll = deadline - POLL_STOP_NS
+            last_poll = deadline - self.poll_stop_ns
             while now < last_poll:
                 if poll():
                     return clock()
