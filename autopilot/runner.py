@@ -437,6 +437,64 @@ def _finish_tick(
         on_tick(out)
 
 
+class _TelemetryPacing:
+    """The grid aligned to the telemetry (:class:`~autopilot.scheduler.PhaseAligner`), and ticks run on it.
+
+    Once aligned, the spin covers the arrival window and, with
+    ``tick_on_telemetry``, :meth:`poll` ends the wait as soon as fresh
+    airspeed and pitch that came in this tick's window are in. Re-alignment
+    turns that off until the new phase is known.
+    """
+
+    def __init__(self, io: _Io, deadlines: Any, note: Callable[[int, str], None]) -> None:
+        self.io, self.deadlines, self.note = io, deadlines, note
+        self.config = io.bridge.config
+        self.aligner = telemetry_aligner(self.config)
+        self.early_ok = False
+        self.used_arrival: int | None = None
+        self.window_start = 0
+
+    def begin(self, deadline_ns: int) -> None:
+        self.window_start = deadline_ns - self.deadlines.window_ns - self.deadlines.spin_ns
+
+    def poll(self) -> bool:
+        """One read; whether the tick may run now.
+
+        Only on telemetry that came in this tick's window: one that came before it is a sample the previous
+        tick missed, and running on it at once would keep every tick a sample behind.
+        """
+        self.io.read_one()
+        if not self.early_ok:
+            return False
+        fresh = self.io.bridge.fresh_telemetry_arrival(self.used_arrival)
+        return fresh is not None and fresh >= self.window_start
+
+    def early_due(self, deadline_ns: int, wake_ns: int) -> int | None:
+        """For a tick that ran before its deadline, the arrival of the telemetry that completed its input."""
+        if wake_ns >= deadline_ns:
+            return None
+        return min(deadline_ns, self.io.bridge.fresh_telemetry_arrival(self.used_arrival) or deadline_ns)
+
+    def after_tick(self, deadline_ns: int, out: TickOutput, state: dict[str, Any]) -> None:
+        self.used_arrival = out.telemetry_arrival_mono_ns
+        aligner, deadlines = self.aligner, self.deadlines
+        delay_ns = aligner.observe(deadline_ns, out.telemetry_arrival_mono_ns)
+        if delay_ns is not None:
+            deadlines.delay(delay_ns)
+            state["aligned_at_tick"] = aligner.aligned_at_tick
+            state["alignments"] = aligner.alignments
+            if not aligner.reason:
+                deadlines.window_ns = min(aligner.window_ns, round(SPIN_MAX_PERIOD_SHARE * deadlines.period_ns))
+                self.early_ok = self.config.tick_on_telemetry
+                deadlines.poll_stop_ns = 0 if self.early_ok else POLL_STOP_NS
+            self.note(LEVEL_INFO if delay_ns or not aligner.reason else LEVEL_WARNING, aligner.describe())
+        elif aligner.realigning and deadlines.window_ns:
+            deadlines.window_ns = 0
+            deadlines.poll_stop_ns = POLL_STOP_NS
+            self.early_ok = False
+            self.note(LEVEL_WARNING, aligner.describe())
+
+
 def _realtime_loop(
     io: _Io,
     series: FlightSeries,
@@ -459,57 +517,35 @@ def _realtime_loop(
             note(level, message)
         deadlines = loop_deadlines(cfg, clock)
         deadlines.start(clock() + cfg.period_ns)
-        aligner = telemetry_aligner(cfg) if cfg.align_to_telemetry else None
+        pacing = _TelemetryPacing(io, deadlines, note) if cfg.align_to_telemetry else None
+
+        def read_only() -> bool:  # read while spinning; the tick waits for its deadline
+            io.read_one()
+            return False
+
+        poll = read_only if pacing is None else pacing.poll
         duration_ns = round(duration_s * _NS_PER_S)
         bridge = io.bridge
-        early_ok = False  # once aligned with tick_on_telemetry: a tick may run when its fresh telemetry is in
-        used_arrival: int | None = None
-        window_start = 0
-
-        def poll() -> bool:
-            # early only on telemetry that came in this tick's window: one that came before it is a sample
-            # the previous tick missed, and running on it at once would keep every tick a sample behind
-            io.read_one()
-            if not early_ok:
-                return False
-            fresh = bridge.fresh_telemetry_arrival(used_arrival)
-            return fresh is not None and fresh >= window_start
-
         while not stop:
             offset_ns = deadlines.index * deadlines.period_ns
             if offset_ns > duration_ns:
                 break
             deadline = deadlines.deadline_ns
-            window_start = deadline - deadlines.window_ns - deadlines.spin_ns
+            if pacing is not None:
+                pacing.begin(deadline)
             wake = deadlines.wait(io.sleep, poll)
             io.drain()
             tick_ns = clock()
             io.floor_ns = tick_ns + 1
-            early_due = None
-            if wake < deadline:  # early: due when the telemetry that completed its input arrived
-                early_due = min(deadline, bridge.fresh_telemetry_arrival(used_arrival) or deadline)
+            early_due = pacing.early_due(deadline, wake) if pacing is not None else None
             out = bridge.tick_command(tick_ns, offset_ns / 1e9)
             sent = io.send(out)
             bridge.finish_tick(out)
             _finish_tick(io, series, out, deadline, wake, sent, deadlines.overruns, on_tick, early_due_ns=early_due)
-            used_arrival = out.telemetry_arrival_mono_ns
             state["ticks"] += 1
             state["flight_time_s"] = out.flight_time_s
-            if aligner is not None:
-                if (delay_ns := aligner.observe(deadline, out.telemetry_arrival_mono_ns)) is not None:
-                    deadlines.delay(delay_ns)
-                    state["aligned_at_tick"] = aligner.aligned_at_tick
-                    state["alignments"] = aligner.alignments
-                    if not aligner.reason:
-                        deadlines.window_ns = min(aligner.window_ns, round(SPIN_MAX_PERIOD_SHARE * deadlines.period_ns))
-                        early_ok = cfg.tick_on_telemetry
-                        deadlines.poll_stop_ns = 0 if early_ok else POLL_STOP_NS
-                    note(LEVEL_INFO if delay_ns or not aligner.reason else LEVEL_WARNING, aligner.describe())
-                elif aligner.realigning and deadlines.window_ns:
-                    deadlines.window_ns = 0
-                    deadlines.poll_stop_ns = POLL_STOP_NS
-                    early_ok = False
-                    note(LEVEL_WARNING, aligner.describe())
+            if pacing is not None:
+                pacing.after_tick(deadline, out, state)
             deadlines.advance()
             state["overruns"] = deadlines.overruns
         if deadlines.margin is not None:
