@@ -328,9 +328,9 @@ def wait_for_vehicle(io: _Io, timeout_s: float, stop: StopFlag | None = None) ->
 
 
 def _timing_record(
-    out: TickOutput, deadline_ns: int, wake_ns: int, sent_ns: int, overruns: int
+    out: TickOutput, deadline_ns: int, wake_ns: int, sent_ns: int, overruns: int, early_due_ns: int | None
 ) -> tuple[dict[str, Any], float, float, float]:
-    lateness_us = (wake_ns - deadline_ns) / 1e3
+    lateness_us = (wake_ns - (deadline_ns if early_due_ns is None else early_due_ns)) / 1e3
     compute_us = (sent_ns - out.tick_mono_ns) / 1e3
     arrival = out.telemetry_arrival_mono_ns
     t2c_us = math.nan if arrival is None else (sent_ns - arrival) / 1e3
@@ -344,6 +344,7 @@ def _timing_record(
         "compute_us": compute_us,
         "telemetry_to_command_us": None if arrival is None else t2c_us,
         "overruns": overruns,
+        "early": early_due_ns is not None,
     }
     return payload, lateness_us, compute_us, t2c_us
 
@@ -425,11 +426,7 @@ def _finish_tick(
     early_due_ns: int | None = None,
 ) -> None:
     """Record the tick; ``early_due_ns``: it ran before its deadline, due when its telemetry came (lateness from there)."""
-    payload, lateness_us, compute_us, t2c_us = _timing_record(out, deadline_ns, wake_ns, sent_ns, overruns)
-    payload["early"] = early_due_ns is not None
-    if early_due_ns is not None:
-        lateness_us = (wake_ns - early_due_ns) / 1e3
-        payload["lateness_us"] = lateness_us
+    payload, lateness_us, compute_us, t2c_us = _timing_record(out, deadline_ns, wake_ns, sent_ns, overruns, early_due_ns)
     io.record(out)
     io.recorder.record(TOPIC_TIMING, out.tick_mono_ns, payload)
     series.add(out, lateness_us, compute_us, t2c_us, overruns, early_due_ns is not None)
@@ -453,9 +450,11 @@ class _TelemetryPacing:
         self.early_ok = False
         self.used_arrival: int | None = None
         self.window_start = 0
+        self.fresh: int | None = None  # the arrival that let the tick run early (poll), else None
 
     def begin(self, deadline_ns: int) -> None:
         self.window_start = deadline_ns - self.deadlines.window_ns - self.deadlines.spin_ns
+        self.fresh = None
 
     def poll(self) -> bool:
         """One read; whether the tick may run now.
@@ -467,13 +466,14 @@ class _TelemetryPacing:
         if not self.early_ok:
             return False
         fresh = self.io.bridge.fresh_telemetry_arrival(self.used_arrival)
-        return fresh is not None and fresh >= self.window_start
+        self.fresh = fresh if fresh is not None and fresh >= self.window_start else None
+        return self.fresh is not None
 
     def early_due(self, deadline_ns: int, wake_ns: int) -> int | None:
         """For a tick that ran before its deadline, the arrival of the telemetry that completed its input."""
-        if wake_ns >= deadline_ns:
+        if wake_ns >= deadline_ns or self.fresh is None:
             return None
-        return min(deadline_ns, self.io.bridge.fresh_telemetry_arrival(self.used_arrival) or deadline_ns)
+        return min(deadline_ns, self.fresh)
 
     def after_tick(self, deadline_ns: int, out: TickOutput, state: dict[str, Any]) -> None:
         self.used_arrival = out.telemetry_arrival_mono_ns
