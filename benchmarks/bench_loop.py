@@ -294,7 +294,6 @@ def run_lockstep(controller, controller_text: str, rate_hz: float, flight_s: flo
     )
     config = FlyConfig(rate_hz=rate_hz, lockstep=True, heartbeat_wait_s=30.0)
     if PIN["on"]:
-        config = FlyConfig(rate_hz=rate_hz, lockstep=True, heartbeat_wait_s=30.0, cpu_affinity=_loop_cpus())
         os.sched_setaffinity(0, set(_loop_cpus()))  # the runner applies cpu_affinity in real time only
     with tempfile.TemporaryDirectory() as folder, run_simulator_process(_sim(rate_hz, lockstep=True)) as sim:
         _pin_sim(sim)
