@@ -229,11 +229,11 @@ class Simulator:
                 target = s0
             self._grid = (t0, s0, steps_per_s)
             due = self._schedule.next_due_step() if lead is not None else None
-            early = due is not None and due > target and t0 + (due - s0) / steps_per_s - woke <= lead.lead_s
+            early = due is not None and due > target and self._instant(due) - woke <= lead.lead_s
             messages = self._advance_to(due if early else target)
             held_s = 0.0
             if messages:
-                due_at = t0 + (self.vehicle.steps - s0) / steps_per_s
+                due_at = self._instant(self.vehicle.steps)
                 ready = clock()
                 if early and timed_out:
                     lead.observe(ready - (due_at - lead.lead_s))
@@ -255,7 +255,7 @@ class Simulator:
             next_step = self._next_event_step()
             wait = interval_s
             if next_step is not None:
-                wake_at = t0 + (next_step - s0) / steps_per_s
+                wake_at = self._instant(next_step)
                 if lead is not None and next_step == self._schedule.next_due_step():
                     wake_at -= lead.lead_s
                 wait = min(wait, wake_at - clock())
@@ -263,6 +263,11 @@ class Simulator:
             if wait > 0.0:
                 readable, _, _ = select.select([self._sock], [], [], wait)
                 timed_out = not readable
+
+    def _instant(self, step: int) -> float:
+        """Real time: the wall-clock instant physics step ``step`` is due at."""
+        t0, s0, steps_per_s = self._grid
+        return t0 + (step - s0) / steps_per_s
 
     def _hold_until(self, instant: float) -> None:
         """Real time: poll the socket without sleeping until ``instant`` (a frame waits, built, for its instant)."""
@@ -345,8 +350,7 @@ class Simulator:
                 return messages
             if messages:  # a step passed on the way (the loop woke late): out at once, and counted late
                 self._send(messages)
-                t0, s0, steps_per_s = self._grid
-                self._send_timing.observe(self._clock() - (t0 + (vehicle.steps - s0) / steps_per_s))
+                self._send_timing.observe(self._clock() - self._instant(vehicle.steps))
             event = self._next_event_step(telemetry=emit)
             stop_at = target if event is None else min(target, max(event, vehicle.steps + 1))
             vehicle.step(stop_at - vehicle.steps)
