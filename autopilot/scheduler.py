@@ -8,7 +8,10 @@ reads what arrives); then a plain ``time.sleep`` until ``spin_ns`` before it,
 so that reading a burst of packets can never run into the deadline (what
 arrives then is read right after the wake, before the tick's snapshot);
 then a spin on the clock, because the host's timers wake a sleeper tens to
-hundreds of microseconds late while a spin wakes within a microsecond.
+hundreds of microseconds late while a spin wakes within a microsecond. The
+spin can read the link as it goes (``poll``) and end early when the tick's
+input is in; aligned to the telemetry (:class:`PhaseAligner`) it starts
+where the arrivals are expected (``window_ns``).
 
 How late that ``time.sleep`` wakes depends on the machine (timer slack,
 idle states, a hypervisor, other tasks), so the spin margin can be learned
