@@ -477,6 +477,18 @@ def telemetry_aligner(config: Any) -> PhaseAligner:
     )
 
 
+def split_cpus_for_simulator(allowed: set[int] | frozenset[int]) -> tuple[int, tuple[int, ...]] | None:
+    """The CPU for a simulator on this machine and the loop's CPUs: the last allowed one, and the rest.
+
+    ``None`` with fewer than two CPUs. A spinning SCHED_FIFO loop keeps its CPU; a simulator that shares it
+    cannot send its next sample on time (see the README, "The simulator on the same machine").
+    """
+    cpus = sorted(allowed)
+    if len(cpus) < 2:
+        return None
+    return cpus[-1], tuple(cpus[:-1])
+
+
 def enable_sched_fifo(priority: int) -> None:
     """Run the calling thread, and the threads it starts later, under SCHED_FIFO at ``priority``.
 

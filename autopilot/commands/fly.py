@@ -15,6 +15,7 @@ versus design-predicted metrics, actuator peaks and time saturated, loop timing.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from pathlib import Path
 from typing import Any
@@ -163,6 +164,26 @@ def _controller(config: Any) -> tuple[Any, str, str | None, str]:
     return parse_controller_document(text, source=f"designed from {aircraft_path}"), text, aircraft_text, aircraft_path
 
 
+def _place_simulator(pid: int, config: Any) -> tuple[int, tuple[int, ...]] | None:
+    """Real time, no ``cpu_affinity`` given: the built-in simulator on one CPU, the loop thread on the others.
+
+    Returns ``(simulator CPU, loop CPUs)``, or ``None`` (lockstep, a chosen affinity, one CPU, or no
+    affinity on this platform: everything stays where the kernel puts it).
+    """
+    from autopilot.scheduler import split_cpus_for_simulator
+
+    if config.lockstep or config.cpu_affinity is not None or not hasattr(os, "sched_setaffinity"):
+        return None
+    placement = split_cpus_for_simulator(os.sched_getaffinity(0))
+    if placement is None:
+        return None
+    try:
+        os.sched_setaffinity(pid, {placement[0]})
+    except OSError:
+        return None
+    return placement
+
+
 def _sim_config(config: Any, aircraft_path: str) -> Any:
     import math
 
@@ -307,6 +328,7 @@ def run(args: argparse.Namespace) -> int:
     Bridge(controller, scenario, config)  # refuse a bad combination before starting anything
     with contextlib.ExitStack() as stack:
         sim = None
+        placement = None
         if builtin:
             from hil import run_simulator_process
 
@@ -315,6 +337,9 @@ def run(args: argparse.Namespace) -> int:
             sim_config = replace(_sim_config(config, aircraft_path), signing=signing)
             sim = stack.enter_context(run_simulator_process(sim_config))
             config = config.with_overrides(connect=sim.connect_url)
+            placement = _place_simulator(sim.pid, config)
+            if placement is not None:
+                config = config.with_overrides(cpu_affinity=placement[1])
         bridge = Bridge(controller, scenario, config)
         duration_s = config.duration_s if config.duration_s is not None else scenario.duration_s
         attachments = {
@@ -339,6 +364,8 @@ def run(args: argparse.Namespace) -> int:
                 f"Simulator: servo and engine lags on, turbulence {config.sim_turbulence}, sensor noise {noise} "
                 "(the design prediction in the summary has no lags and no limits)."
             )
+            if placement is not None:
+                print(f"Simulator on CPU {placement[0]}, the loop on CPUs {list(placement[1])} (cpu_affinity to choose).")
         if mcap is not None:
             print(f"Logging to {mcap.path}")
         progress = _Progress(duration_s, quiet=args.quiet)

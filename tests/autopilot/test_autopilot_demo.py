@@ -40,3 +40,28 @@ def test_demo_flies_logs_and_replays_bit_identically(tmp_path, capsys) -> None:
         assert again.tick == command["tick"]
         assert again.command == (command["elevator_rad"], command["throttle_norm"])
         assert again.engaged == command["engaged"]
+
+
+def test_split_cpus_puts_the_simulator_on_the_last_one() -> None:
+    from autopilot.scheduler import split_cpus_for_simulator
+
+    assert split_cpus_for_simulator({0}) is None
+    assert split_cpus_for_simulator({0, 1}) == (1, (0,))
+    assert split_cpus_for_simulator(frozenset({5, 2, 3})) == (5, (2, 3))
+
+
+def test_real_time_demo_keeps_the_simulator_off_the_loops_cpus(tmp_path, capsys) -> None:
+    import os
+
+    import pytest
+
+    allowed = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else []
+    if len(allowed) < 2:
+        pytest.skip("needs two CPUs to place the simulator apart")
+    log = tmp_path / "rt.mcap"
+    assert main(["fly", "--no-lockstep", "--duration", "2", "--log", str(log), "--rerun", "off", "--quiet"]) == 0
+    out = capsys.readouterr().out
+    assert f"Simulator on CPU {allowed[-1]}, the loop on CPUs {allowed[:-1]}" in out
+    config = open_run(log).attachments[ATTACHMENT_CONFIG].data.decode()
+    assert f"cpu_affinity = {allowed[:-1]}".replace("'", "") in config.replace("'", "")
+    assert sorted(os.sched_getaffinity(0)) == allowed  # the flying process's own mask is left as it was
