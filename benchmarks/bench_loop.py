@@ -24,7 +24,8 @@ process, real time, telemetry requested at the loop rate):
   same Bridge, same link, same reads, the normal policy.
 
 With two CPUs or more (``--pin``, the default) the simulator's process runs
-on the first CPU and the flying thread on the last: on one machine a
+on the last CPU and the flying thread on the others (as ``autopilot fly``
+places its built-in simulator): on one machine a
 spinning SCHED_FIFO loop otherwise takes the CPU the simulator needs to send
 the next sample on time, which no real vehicle (its own hardware) does.
 
@@ -75,6 +76,7 @@ from autopilot.recording import NullRecorder  # noqa: E402
 from autopilot.runner import fly, wait_for_vehicle  # noqa: E402
 from autopilot.runner import _Io  # noqa: E402  (the same reads the loop does)
 from autopilot.scenario import parse_scenario_toml  # noqa: E402
+from autopilot.scheduler import split_cpus_for_simulator  # noqa: E402
 from design.aircraft_file import builtin_aircraft_path, read_aircraft_file  # noqa: E402
 from design.controller_file import controller_document, parse_controller_document  # noqa: E402
 from design.pipeline import design_controller  # noqa: E402
@@ -101,17 +103,23 @@ def _sim(rate_hz: float, *, lockstep: bool) -> SimConfig:
     )
 
 
-#: ``--pin`` (default with two CPUs or more): the simulator's process on the first CPU, the flying thread on the last.
-PIN = {"on": False}
+#: ``--pin`` (default with two CPUs or more): the simulator's process on one CPU, the flying thread on the
+#: others, as ``autopilot fly`` places its built-in simulator (:func:`autopilot.scheduler.split_cpus_for_simulator`).
+PIN: dict = {"on": False, "placement": None, "all": None}
+
+
+def _placement() -> tuple[int, tuple[int, ...]] | None:
+    return PIN["placement"]
 
 
 def _pin_sim(sim) -> None:
-    if PIN["on"]:
-        os.sched_setaffinity(sim.pid, {0})
+    if (placement := _placement()) is not None:
+        os.sched_setaffinity(sim.pid, {placement[0]})
 
 
 def _loop_cpus() -> tuple[int, ...] | None:
-    return (os.cpu_count() - 1,) if PIN["on"] else None
+    placement = _placement()
+    return None if placement is None else placement[1]
 
 
 def _pct(values: np.ndarray, q: float) -> float:
@@ -253,7 +261,7 @@ def run_naive_loop(controller, rate_hz: float, duration_s: float) -> dict[str, f
         "naive sleep", rate_hz, np.array(lateness), np.array(ticks, dtype=np.int64), 0, cpu_s, wall_s, np.array(t2c)
     )
     if PIN["on"]:
-        os.sched_setaffinity(0, set(range(os.cpu_count())))
+        os.sched_setaffinity(0, PIN["all"])
     row["policy"] = tick_cpu.policy
     row["config"] = "time.sleep"
     row["early_pct"] = row["react_p50_us"] = row["react_p99_us"] = float("nan")
@@ -310,7 +318,7 @@ def run_lockstep(controller, controller_text: str, rate_hz: float, flight_s: flo
             recorder.close()
         size = (Path(folder) / "bench.mcap").stat().st_size
     if PIN["on"]:
-        os.sched_setaffinity(0, set(range(os.cpu_count())))
+        os.sched_setaffinity(0, PIN["all"])
     compute = np.asarray(result.series.compute_us)
     # Lockstep lateness is frame arrival to tick snapshot; with compute (snapshot to sent) it is frame to command.
     frame_to_command = np.asarray(result.series.lateness_us) + compute
@@ -343,7 +351,9 @@ def main() -> int:
         "(default with two CPUs or more; --no-pin lets the kernel place them)",
     )
     args = parser.parse_args()
-    PIN["on"] = bool(args.pin)
+    PIN["all"] = os.sched_getaffinity(0)
+    PIN["placement"] = split_cpus_for_simulator(PIN["all"]) if args.pin else None
+    PIN["on"] = PIN["placement"] is not None
     duration_s = 5.0 if args.quick else 30.0
     controllers = {rate: _controller(rate) for rate in RATES_HZ}
     default_policy = "fifo" if args.sched_fifo else "auto"
@@ -362,8 +372,9 @@ def main() -> int:
     flight_s = 30.0 if args.quick else 120.0
     lock = [run_lockstep(*controllers[rate], rate, flight_s) for rate in (50.0, 100.0)]
 
-    placement = (f"simulator on CPU 0, flying thread on CPU {os.cpu_count() - 1}" if PIN["on"]
-                 else "placed by the kernel (--no-pin)")
+    where = _placement()
+    placement = ("placed by the kernel (--no-pin)" if where is None
+                 else f"simulator on CPU {where[0]}, flying thread on CPUs {list(where[1])}")
     print(f"\nReal time against the simulator over UDP, {duration_s:g} s per run "
           f"(policy: what the loop thread ran under; {placement}):\n")
     head = (f"{'loop':<12} {'config':<19} {'policy':<8} {'Hz':>5} {'ticks':>6} {'late p50':>9} {'p99':>8} {'p99.9':>8} "
