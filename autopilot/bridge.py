@@ -70,6 +70,8 @@ OUTPUT_NAMES = ("elevator", "throttle")
 _MSG_VFR_HUD = mavlink.MAVLINK_MSG_ID_VFR_HUD
 _MSG_ATTITUDE = mavlink.MAVLINK_MSG_ID_ATTITUDE
 _MSG_HIL_STATE = mavlink.MAVLINK_MSG_ID_HIL_STATE_QUATERNION
+#: The messages each ``measurement`` source reads, requested at the loop rate (SET_MESSAGE_INTERVAL).
+_MEASURED_BY = {"vfr_hud_attitude": (_MSG_VFR_HUD, _MSG_ATTITUDE), "hil_state": (_MSG_HIL_STATE,)}
 _INTERVAL_RETRIES = 3
 _INTERVAL_RETRY_NS = 1_000_000_000
 _NS_PER_US = 1000
@@ -574,7 +576,7 @@ class Bridge:
             attempts = self._interval_attempts
             if due and attempts < _INTERVAL_RETRIES:
                 interval_us = float(round(self._period_ns / _NS_PER_US))
-                for msg_id in (_MSG_VFR_HUD, _MSG_ATTITUDE):
+                for msg_id in _MEASURED_BY[cfg.measurement]:
                     out.append(
                         self._encode(
                             self._encoder.command_long_encode(

@@ -192,6 +192,16 @@ def test_heartbeat_and_message_interval_requests(paper, vehicle_encoder, decode)
     assert heartbeats == 3  # at 1 s, 2 s and 3 s of the tick clock (3.18 s flown)
 
 
+def test_the_stream_requested_is_the_one_the_measurement_reads(paper, vehicle_encoder, decode) -> None:
+    # measurement = "hil_state" reads HIL_STATE_QUATERNION: that is the stream to ask for at the loop rate
+    bridge, vehicle = _realtime(paper, vehicle_encoder, measurement="hil_state")
+    bridge.tick(0, 0.0)
+    _feed(bridge, vehicle, 10, heartbeat=True)
+    requests = [m for m in decode(bridge.tick(PERIOD_NS, 0.02).packets) if m.get_type() == "COMMAND_LONG"]
+    assert [int(m.param1) for m in requests] == [mavlink.MAVLINK_MSG_ID_HIL_STATE_QUATERNION]
+    assert requests[0].command == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL and requests[0].param2 == 20_000
+
+
 def test_do_change_speed_moves_the_airspeed_setpoint_and_is_acked(paper, vehicle_encoder, decode) -> None:
     bridge, vehicle = _realtime(paper, vehicle_encoder)
     gcs = vehicle_encoder(system=255, component=190)
