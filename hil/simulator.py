@@ -217,6 +217,7 @@ class Simulator:
         max_lag_steps = int(MAX_CATCH_UP_S * steps_per_s) + 1
         lead = self._send_lead
         t0, s0 = clock(), self.vehicle.steps
+        self._grid = (t0, s0, steps_per_s)
         next_housekeeping = t0
         load_window_start, busy_s = t0, 0.0
         timed_out = False
@@ -226,8 +227,8 @@ class Simulator:
             if target - self.vehicle.steps > max_lag_steps:
                 self.counters["realtime_slips"] += 1
                 t0, s0 = woke, self.vehicle.steps
+                self._grid = (t0, s0, steps_per_s)
                 target = s0
-            self._grid = (t0, s0, steps_per_s)
             due = self._schedule.next_due_step() if lead is not None else None
             early = due is not None and due > target and self._instant(due) - woke <= lead.lead_s
             messages = self._advance_to(due if early else target)
