@@ -105,7 +105,7 @@ def _sim(rate_hz: float, *, lockstep: bool) -> SimConfig:
 
 #: ``--pin`` (default with two CPUs or more): the simulator's process on one CPU, the flying thread on the
 #: others, as ``autopilot fly`` places its built-in simulator (:func:`autopilot.scheduler.split_cpus_for_simulator`).
-PIN: dict = {"on": False, "placement": None, "all": None}
+PIN: dict = {"placement": None, "all": None}
 
 
 def _placement() -> tuple[int, tuple[int, ...]] | None:
@@ -228,7 +228,7 @@ def run_naive_loop(controller, rate_hz: float, duration_s: float) -> dict[str, f
     period_s = 1.0 / rate_hz
     with run_simulator_process(_sim(rate_hz, lockstep=False)) as sim:
         _pin_sim(sim)
-        if PIN["on"]:
+        if _placement() is not None:
             os.sched_setaffinity(0, set(_loop_cpus()))
         bridge = Bridge(controller, scenario, config)
         with MavlinkLink(sim.connect_url) as link:
@@ -260,7 +260,7 @@ def run_naive_loop(controller, rate_hz: float, duration_s: float) -> dict[str, f
     row = _row(
         "naive sleep", rate_hz, np.array(lateness), np.array(ticks, dtype=np.int64), 0, cpu_s, wall_s, np.array(t2c)
     )
-    if PIN["on"]:
+    if _placement() is not None:
         os.sched_setaffinity(0, PIN["all"])
     row["policy"] = tick_cpu.policy
     row["config"] = "time.sleep"
@@ -301,7 +301,7 @@ def run_lockstep(controller, controller_text: str, rate_hz: float, flight_s: flo
         source="steps",
     )
     config = FlyConfig(rate_hz=rate_hz, lockstep=True, heartbeat_wait_s=30.0)
-    if PIN["on"]:
+    if _placement() is not None:
         os.sched_setaffinity(0, set(_loop_cpus()))  # the runner applies cpu_affinity in real time only
     with tempfile.TemporaryDirectory() as folder, run_simulator_process(_sim(rate_hz, lockstep=True)) as sim:
         _pin_sim(sim)
@@ -317,7 +317,7 @@ def run_lockstep(controller, controller_text: str, rate_hz: float, flight_s: flo
         finally:
             recorder.close()
         size = (Path(folder) / "bench.mcap").stat().st_size
-    if PIN["on"]:
+    if _placement() is not None:
         os.sched_setaffinity(0, PIN["all"])
     compute = np.asarray(result.series.compute_us)
     # Lockstep lateness is frame arrival to tick snapshot; with compute (snapshot to sent) it is frame to command.
@@ -353,7 +353,6 @@ def main() -> int:
     args = parser.parse_args()
     PIN["all"] = os.sched_getaffinity(0)
     PIN["placement"] = split_cpus_for_simulator(PIN["all"]) if args.pin else None
-    PIN["on"] = PIN["placement"] is not None
     duration_s = 5.0 if args.quick else 30.0
     controllers = {rate: _controller(rate) for rate in RATES_HZ}
     default_policy = "fifo" if args.sched_fifo else "auto"
