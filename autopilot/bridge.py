@@ -38,6 +38,7 @@ airspeed setpoint when inside the envelope, and is acknowledged.
 from __future__ import annotations
 
 import math
+import operator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -77,6 +78,73 @@ _INTERVAL_RETRY_NS = 1_000_000_000
 _NS_PER_US = 1000
 _NS_PER_S = 1_000_000_000
 _UINT16_MAX = 65535
+
+
+def _fields(cls: type, *names: str) -> operator.itemgetter:
+    """Picks ``names`` from the wire-order values :func:`hil.codec.single_frame` gives for ``cls``."""
+    layout = codec.layout_of(cls)
+    return operator.itemgetter(*(layout.wire_index(name) for name in names))
+
+
+_VFR_HUD_FIELDS = _fields(mavlink.MAVLink_vfr_hud_message, "airspeed", "groundspeed", "alt", "climb", "throttle")
+_ATTITUDE_FIELDS = _fields(mavlink.MAVLink_attitude_message, "time_boot_ms", "roll", "pitch", "rollspeed", "pitchspeed")
+_QUATERNION_AT = codec.layout_of(mavlink.MAVLink_hil_state_quaternion_message).wire_index("attitude_quaternion")
+_HIL_STATE_FIELDS = _fields(
+    mavlink.MAVLink_hil_state_quaternion_message, "time_usec", "true_airspeed", "ind_airspeed", "pitchspeed",
+    "rollspeed", "alt",
+)
+_HIL_ACTUATOR_CONTROLS = codec.layout_of(mavlink.MAVLink_hil_actuator_controls_message)
+
+_TELEMETRY_FIELDS = ("airspeed_m_s", "groundspeed_m_s", "pitch_rad", "pitch_rate_rad_s", "roll_rad", "altitude_m",
+                     "climb_m_s", "throttle_pct")
+_VFR_HUD_KEYS = ("airspeed_m_s", "groundspeed_m_s", "altitude_m", "climb_m_s", "throttle_pct")
+_ATTITUDE_KEYS = ("pitch_rad", "pitch_rate_rad_s", "roll_rad")
+_HIL_STATE_KEYS = ("airspeed_m_s", "pitch_rad", "pitch_rate_rad_s", "roll_rad", "altitude_m")
+
+
+class _Later:
+    """A record payload built when the tick's records are taken, after its command is out (``build(*args)``)."""
+
+    __slots__ = ("build", "args")
+
+    def __init__(self, build: Any, *args: Any) -> None:
+        self.build, self.args = build, args
+
+
+def _built(records: list[tuple[str, int, Any]]) -> list[tuple[str, int, dict[str, Any]]]:
+    """``records`` with every :class:`_Later` payload built, in place."""
+    for i, (topic, mono_ns, payload) in enumerate(records):
+        if type(payload) is _Later:
+            records[i] = (topic, mono_ns, payload.build(*payload.args))
+    return records
+
+
+def _telemetry_payload(
+    arrival_mono_ns: int, message: str, vehicle_time_us: int | None, reason: str | None,
+    keys: tuple[str, ...], values: tuple[float, ...],
+) -> dict[str, Any]:
+    payload: dict[str, Any] = {"arrival_mono_ns": arrival_mono_ns, "message": message, "vehicle_time_us": vehicle_time_us}
+    payload.update(dict.fromkeys(_TELEMETRY_FIELDS))
+    payload["accepted"] = reason is None
+    payload["reject_reason"] = reason
+    for key, value in zip(keys, values):
+        payload[key] = value if math.isfinite(value) else None
+    return payload
+
+
+def _true_state_payload(
+    arrival_mono_ns: int, vehicle_time_us: int, airspeed_m_s: float, pitch_rad: float, pitch_rate_rad_s: float,
+    altitude_m: float,
+) -> dict[str, Any]:
+    return {
+        "arrival_mono_ns": arrival_mono_ns,
+        "vehicle_time_us": vehicle_time_us,
+        "airspeed_m_s": airspeed_m_s,
+        "pitch_rad": pitch_rad,
+        "pitch_rate_rad_s": pitch_rate_rad_s,
+        "altitude_m": altitude_m,
+        "distance_m": None,
+    }
 
 
 def _bad_data_kind(reason: str) -> str:
@@ -236,7 +304,11 @@ class Bridge:
         self._interval_acked = False
         self._next_interval_ns: int | None = None
         self._pending_acks: list[tuple[int, int, int, int]] = []
-        self._pending: list[tuple[str, int, dict[str, Any]]] = []
+        self._pending: list[tuple[str, int, Any]] = []  # payloads built in finish_tick (_Later) or now
+        self._offsets_at: tuple[float, tuple[float, ...]] = (math.nan, ())
+        self._field_readers = {
+            _MSG_VFR_HUD: self._read_vfr_hud, _MSG_ATTITUDE: self._read_attitude, _MSG_HIL_STATE: self._read_hil_state,
+        }
         self._messages: list[str] = []
         self._next_disturbance = 0
         self._tick = 0
@@ -315,7 +387,21 @@ class Bridge:
         """
         self.counters.chunks += 1
         if self._datagrams:
-            # whole valid MAVLink 2 frames (the usual datagram) take the compiled codec; anything else pymavlink's parser
+            # whole valid MAVLink 2 frames (the usual datagram) take the compiled codec; anything else pymavlink's parser.
+            # A measurement alone in its datagram (what a tick waits for) is read from its fields, without a message object.
+            single = codec.single_frame(data)
+            if single is not None:
+                layout, system_id, _, values = single
+                read = self._field_readers.get(layout.msg_id)
+                if read is None:
+                    self._on_message(codec.decode_frame(data), arrival_mono_ns)
+                    return
+                self.counters.messages += 1
+                if system_id != self.config.target_system:
+                    self.counters.other_system += 1
+                    return
+                read(values, arrival_mono_ns)
+                return
             messages = codec.decode_datagram(data)
             if messages is not None:
                 for msg in messages:
@@ -362,11 +448,14 @@ class Bridge:
             self.counters.other_system += 1
             return
         if msg_id == _MSG_HIL_STATE:
-            self._on_hil_state(msg, arrival_mono_ns)
+            self._hil_state(
+                msg.time_usec, tuple(msg.attitude_quaternion), msg.true_airspeed, msg.ind_airspeed, msg.pitchspeed,
+                msg.rollspeed, msg.alt, arrival_mono_ns,
+            )
         elif msg_id == _MSG_VFR_HUD:
-            self._on_vfr_hud(msg, arrival_mono_ns)
+            self._vfr_hud(msg.airspeed, msg.groundspeed, msg.alt, msg.climb, msg.throttle, arrival_mono_ns)
         elif msg_id == _MSG_ATTITUDE:
-            self._on_attitude(msg, arrival_mono_ns)
+            self._attitude(msg.time_boot_ms, msg.roll, msg.pitch, msg.rollspeed, msg.pitchspeed, arrival_mono_ns)
         elif msg_id == mavlink.MAVLINK_MSG_ID_HEARTBEAT:
             if msg.get_srcComponent() == self.config.target_component:
                 self.counters.vehicle_heartbeats += 1
@@ -394,73 +483,72 @@ class Bridge:
             self._pitch = sample
         return sample, reason
 
-    def _on_vfr_hud(self, msg: Any, arrival_mono_ns: int) -> None:
+    def _read_vfr_hud(self, values: tuple[Any, ...], arrival_mono_ns: int) -> None:
+        self._vfr_hud(*_VFR_HUD_FIELDS(values), arrival_mono_ns)
+
+    def _read_attitude(self, values: tuple[Any, ...], arrival_mono_ns: int) -> None:
+        self._attitude(*_ATTITUDE_FIELDS(values), arrival_mono_ns)
+
+    def _read_hil_state(self, values: tuple[Any, ...], arrival_mono_ns: int) -> None:
+        time_usec, true_airspeed, ind_airspeed, pitchspeed, rollspeed, alt = _HIL_STATE_FIELDS(values)
+        quaternion = values[_QUATERNION_AT:_QUATERNION_AT + 4]
+        self._hil_state(time_usec, quaternion, true_airspeed, ind_airspeed, pitchspeed, rollspeed, alt, arrival_mono_ns)
+
+    def _vfr_hud(
+        self, airspeed: float, groundspeed: float, alt: float, climb: float, throttle: int, arrival_mono_ns: int
+    ) -> None:
         reason = None
+        airspeed = float(airspeed)
         if self.config.measurement == "vfr_hud_attitude":
-            _, reason = self._measure("airspeed", float(msg.airspeed), None, arrival_mono_ns)
+            _, reason = self._measure("airspeed", airspeed, None, arrival_mono_ns)
         self._telemetry(
-            arrival_mono_ns,
-            "VFR_HUD",
-            None,
-            reason,
-            airspeed_m_s=float(msg.airspeed),
-            groundspeed_m_s=float(msg.groundspeed),
-            altitude_m=float(msg.alt),
-            climb_m_s=float(msg.climb),
-            throttle_pct=float(msg.throttle),
+            arrival_mono_ns, "VFR_HUD", None, reason, _VFR_HUD_KEYS,
+            (airspeed, float(groundspeed), float(alt), float(climb), float(throttle)),
         )
 
-    def _on_attitude(self, msg: Any, arrival_mono_ns: int) -> None:
-        vehicle_time_us = int(msg.time_boot_ms) * 1000
+    def _attitude(
+        self, time_boot_ms: int, roll: float, pitch: float, rollspeed: float, pitchspeed: float, arrival_mono_ns: int
+    ) -> None:
+        vehicle_time_us = int(time_boot_ms) * 1000
         reason = None
+        pitch, roll = float(pitch), float(roll)
         if self.config.measurement == "vfr_hud_attitude":
-            _, reason = self._measure("pitch", float(msg.pitch), vehicle_time_us, arrival_mono_ns)
-            self._roll = (float(msg.roll), float(msg.rollspeed))
+            _, reason = self._measure("pitch", pitch, vehicle_time_us, arrival_mono_ns)
+            self._roll = (roll, float(rollspeed))
         self._telemetry(
-            arrival_mono_ns,
-            "ATTITUDE",
-            vehicle_time_us,
-            reason,
-            pitch_rad=float(msg.pitch),
-            pitch_rate_rad_s=float(msg.pitchspeed),
-            roll_rad=float(msg.roll),
+            arrival_mono_ns, "ATTITUDE", vehicle_time_us, reason, _ATTITUDE_KEYS, (pitch, float(pitchspeed), roll)
         )
 
-    def _on_hil_state(self, msg: Any, arrival_mono_ns: int) -> None:
+    def _hil_state(
+        self,
+        time_usec: int,
+        quaternion: tuple[float, ...],
+        true_airspeed: int,
+        ind_airspeed: int,
+        pitchspeed: float,
+        rollspeed: float,
+        alt: int,
+        arrival_mono_ns: int,
+    ) -> None:
         self.counters.frames += 1
-        self._sim_time_us = int(msg.time_usec)
+        self._sim_time_us = vehicle_time_us = int(time_usec)
         self._frame_arrival_ns = arrival_mono_ns
-        pitch, roll = pitch_roll_from_quaternion(tuple(float(v) for v in msg.attitude_quaternion))
-        airspeed = msg.true_airspeed / 100.0
-        self._pending.append(
-            (
-                "/sim/true_state",
-                arrival_mono_ns,
-                {
-                    "arrival_mono_ns": arrival_mono_ns,
-                    "vehicle_time_us": self._sim_time_us,
-                    "airspeed_m_s": airspeed,
-                    "pitch_rad": pitch,
-                    "pitch_rate_rad_s": float(msg.pitchspeed),
-                    "altitude_m": msg.alt / 1000.0,
-                    "distance_m": None,
-                },
-            )
-        )
+        pitch, roll = pitch_roll_from_quaternion(tuple(float(v) for v in quaternion))
+        pitchspeed = float(pitchspeed)
+        altitude_m = alt / 1000.0
+        self._pending.append((
+            "/sim/true_state", arrival_mono_ns,
+            _Later(_true_state_payload, arrival_mono_ns, vehicle_time_us, true_airspeed / 100.0, pitch, pitchspeed,
+                   altitude_m),
+        ))
         if self.config.measurement == "hil_state":
-            _, reason_a = self._measure("airspeed", msg.ind_airspeed / 100.0, self._sim_time_us, arrival_mono_ns)
-            _, reason_p = self._measure("pitch", pitch, self._sim_time_us, arrival_mono_ns)
-            self._roll = (roll, float(msg.rollspeed))
+            airspeed = ind_airspeed / 100.0
+            _, reason_a = self._measure("airspeed", airspeed, vehicle_time_us, arrival_mono_ns)
+            _, reason_p = self._measure("pitch", pitch, vehicle_time_us, arrival_mono_ns)
+            self._roll = (roll, float(rollspeed))
             self._telemetry(
-                arrival_mono_ns,
-                "HIL_STATE_QUATERNION",
-                self._sim_time_us,
-                reason_a or reason_p,
-                airspeed_m_s=msg.ind_airspeed / 100.0,
-                pitch_rad=pitch,
-                pitch_rate_rad_s=float(msg.pitchspeed),
-                roll_rad=roll,
-                altitude_m=msg.alt / 1000.0,
+                arrival_mono_ns, "HIL_STATE_QUATERNION", vehicle_time_us, reason_a or reason_p, _HIL_STATE_KEYS,
+                (airspeed, pitch, pitchspeed, roll, altitude_m),
             )
 
     def _on_command(self, msg: Any, arrival_mono_ns: int) -> None:
@@ -496,26 +584,14 @@ class Bridge:
         message: str,
         vehicle_time_us: int | None,
         reason: str | None,
-        **values: float,
+        keys: tuple[str, ...],
+        values: tuple[float, ...],
     ) -> None:
-        payload: dict[str, Any] = {
-            "arrival_mono_ns": arrival_mono_ns,
-            "message": message,
-            "vehicle_time_us": vehicle_time_us,
-            "airspeed_m_s": None,
-            "groundspeed_m_s": None,
-            "pitch_rad": None,
-            "pitch_rate_rad_s": None,
-            "roll_rad": None,
-            "altitude_m": None,
-            "climb_m_s": None,
-            "throttle_pct": None,
-            "accepted": reason is None,
-            "reject_reason": reason,
-        }
-        for key, value in values.items():
-            payload[key] = value if math.isfinite(value) else None
-        self._pending.append(("/telemetry", arrival_mono_ns, payload))
+        """A ``/telemetry`` record (``keys`` of ``values``; the other fields ``None``), built after the tick's command."""
+        self._pending.append((
+            "/telemetry", arrival_mono_ns,
+            _Later(_telemetry_payload, arrival_mono_ns, message, vehicle_time_us, reason, keys, values),
+        ))
 
     def _event(self, mono_ns: int, level: int, name: str, message: str) -> None:
         self._messages.append(message)
@@ -557,6 +633,14 @@ class Bridge:
         """``msg`` as a MAVLink 2 frame from our system/component, with the next sequence number."""
         encoder = self._encoder
         data = codec.pack(msg, seq=self._seq, system_id=encoder.srcSystem, component_id=encoder.srcComponent)
+        self._seq = (self._seq + 1) % 256
+        return data
+
+    def _encode_fields(self, layout: codec.Layout, *fields: Any) -> bytes:
+        """:meth:`_encode` of the message whose fields (``<name>_encode`` order) are ``fields``, without the object."""
+        encoder = self._encoder
+        payload = layout.payload_of(*fields)
+        data = layout.frame(payload, seq=self._seq, system_id=encoder.srcSystem, component_id=encoder.srcComponent)
         self._seq = (self._seq + 1) % 256
         return data
 
@@ -627,9 +711,19 @@ class Bridge:
                     f"impulse disturbance e0 = {list(disturbance.e0)} skipped (sim_disturbances is off)",
                 )
 
+    def prepare_tick(self, flight_time_s: float) -> None:
+        """Work out what the tick at ``flight_time_s`` needs that no packet changes (the scenario's offsets).
+
+        A runner calls it before waiting for the tick, to take it out of the
+        time from the measurement to the command; the tick is the same without it.
+        """
+        self._offsets_at = (flight_time_s, self.scenario.offsets(flight_time_s))
+
     def setpoint(self, flight_time_s: float) -> tuple[float, float]:
         """The setpoint ``(airspeed_m_s, pitch_rad)`` at ``flight_time_s``: base + scenario."""
-        offsets = self.scenario.offsets(flight_time_s)
+        at, offsets = self._offsets_at
+        if at != flight_time_s:
+            offsets = self.scenario.offsets(flight_time_s)
         return (self._base_setpoint[0] + offsets[0], self._base_setpoint[1] + offsets[1])
 
     def tick(self, tick_mono_ns: int, flight_time_s: float) -> TickOutput:
@@ -649,7 +743,7 @@ class Bridge:
         must be called before the next tick: a runner sends the packets in
         between, so the time from the measurement to the command holds only
         what the command needs (the law's ``D e``, limits and the encoding).
-        Until then ``records`` holds the telemetry and event records only.
+        Until then ``records`` holds the telemetry and event records only, the telemetry payloads not yet built.
         """
         if self._unfinished is not None:
             raise RuntimeError("Bridge.tick_command() before finish_tick() of the previous tick")
@@ -703,13 +797,12 @@ class Bridge:
         if cfg.output == "hil":
             time_usec = self._sim_time_us if self._sim_time_us is not None else int(round(flight_time_s * 1e6))
             packets.append(
-                self._encode(
-                    self._encoder.hil_actuator_controls_encode(
-                        time_usec,
-                        hil_controls(elevator_norm, throttle),
-                        mavlink.MAV_MODE_FLAG_SAFETY_ARMED if engaged else 0,
-                        HIL_FLAG_LOCKSTEP if cfg.lockstep else 0,
-                    )
+                self._encode_fields(
+                    _HIL_ACTUATOR_CONTROLS,
+                    time_usec,
+                    hil_controls(elevator_norm, throttle),
+                    mavlink.MAV_MODE_FLAG_SAFETY_ARMED if engaged else 0,
+                    HIL_FLAG_LOCKSTEP if cfg.lockstep else 0,
                 )
             )
         else:
@@ -766,7 +859,7 @@ class Bridge:
         tick, tick_mono_ns, flight_time_s = out.tick, out.tick_mono_ns, out.flight_time_s
         setpoint, measured = out.setpoint, out.measured
         (elevator, throttle), unlimited, saturated = out.command, out.unlimited, out.saturated
-        records = out.records
+        records = _built(out.records)
         tick_fields = {"tick": tick, "tick_mono_ns": tick_mono_ns, "flight_time_s": flight_time_s}
         records.append(("/setpoint", tick_mono_ns, {**tick_fields, "airspeed_m_s": setpoint[0], "pitch_rad": setpoint[1]}))
         records.append(
@@ -849,7 +942,7 @@ class Bridge:
             )
         action = "trim commanded" if cfg.output == "hil" else "override released"
         self._event(mono_ns, LEVEL_INFO, "stop", f"stopped ({reason}); {action}")
-        records = self._pending
+        records = _built(self._pending)
         self._pending = []
         messages = tuple(self._messages)
         self._messages.clear()
@@ -869,7 +962,7 @@ class Bridge:
 
     def take_records(self) -> list[tuple[str, int, dict[str, Any]]]:
         """Records accumulated by :meth:`on_packet` since the last tick (e.g. while waiting to start)."""
-        records = self._pending
+        records = _built(self._pending)
         self._pending = []
         self._messages.clear()
         return records

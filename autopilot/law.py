@@ -42,16 +42,16 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
 from autopilot.errors import ConfigError
 
 
-@dataclass(frozen=True)
-class LawStep:
-    """One tick of the law, engineering units, in output order."""
+class LawStep(NamedTuple):
+    """One tick of the law, engineering units, in output order (a tuple: it is built between a measurement and its
+    command)."""
 
     command: tuple[float, ...]
     unlimited: tuple[float, ...]
@@ -82,6 +82,7 @@ class ControlLaw:
     __slots__ = (
         "_C", "_D", "_L", "_AB", "_n", "dt_s", "_in_scale", "_trim", "_scale", "_lo", "_hi",
         "_step_max", "_d_rows", "_x", "_last", "_pending", "_pre", "_lo_now", "_hi_now", "n_inputs", "n_outputs",
+        "_two",
     )
 
     def __init__(
@@ -144,6 +145,7 @@ class ControlLaw:
         self._pending: tuple[tuple[float, ...], tuple[float, ...], tuple[float, ...], bool] | None = None
         self._prepare()
         self.n_inputs, self.n_outputs = m_in, m_out
+        self._two = m_in == 2 and m_out == 2  # the airspeed/pitch law: output() and error_model() written out
 
     @property
     def state(self) -> np.ndarray:
@@ -161,6 +163,9 @@ class ControlLaw:
 
     def error_model(self, setpoint: Sequence[float], measured: Sequence[float]) -> tuple[float, ...]:
         """``(setpoint - measured) / per_model_unit`` per input, model units."""
+        if self._two and len(setpoint) == len(measured) == 2:
+            k0, k1 = self._in_scale
+            return ((float(setpoint[0]) - float(measured[0])) / k0, (float(setpoint[1]) - float(measured[1])) / k1)
         return tuple((float(r) - float(y)) / k for r, y, k in zip(setpoint, measured, self._in_scale, strict=True))
 
     def engage(self, error_model: Sequence[float], actuator_now: Sequence[float]) -> None:
@@ -186,6 +191,8 @@ class ControlLaw:
         tick (:meth:`_prepare`), so what is left between a measurement and its
         command is ``D e``, the trim and the limits, in plain floats.
         """
+        if self._two and len(error_model) == 2:
+            return self._output_two(float(error_model[0]), float(error_model[1]))
         e = tuple(float(v) for v in error_model)
         u_lin = tuple(p + sum(d * v for d, v in zip(row, e)) for p, row in zip(self._pre, self._d_rows))
         unlimited = tuple(t + k * u for t, k, u in zip(self._trim, self._scale, u_lin))
@@ -194,6 +201,26 @@ class ControlLaw:
         self._pending = (e, u_lin, command, any(saturated))
         self._last = command
         return LawStep(command=command, unlimited=unlimited, saturated=saturated)
+
+    def _output_two(self, e0: float, e1: float) -> LawStep:
+        """:meth:`output` for two inputs and two outputs, the same arithmetic in the same order, without loops."""
+        (d00, d01), (d10, d11) = self._d_rows
+        p0, p1 = self._pre
+        u0 = p0 + (0 + d00 * e0 + d01 * e1)  # as sum(): from 0, left to right
+        u1 = p1 + (0 + d10 * e0 + d11 * e1)
+        t0, t1 = self._trim
+        k0, k1 = self._scale
+        v0 = t0 + k0 * u0
+        v1 = t1 + k1 * u1
+        lo0, lo1 = self._lo_now
+        hi0, hi1 = self._hi_now
+        c0 = min(max(v0, lo0), hi0)
+        c1 = min(max(v1, lo1), hi1)
+        saturated = (c0 != v0, c1 != v1)
+        command = (c0, c1)
+        self._pending = ((e0, e1), (u0, u1), command, saturated[0] or saturated[1])
+        self._last = command
+        return LawStep(command, (v0, v1), saturated)
 
     def update(self) -> None:
         """The state update for the last :meth:`output`: ``x+ = A x + B e^r`` (module docstring)."""

@@ -531,6 +531,7 @@ def _realtime_loop(
             if offset_ns > duration_ns:
                 break
             deadline = deadlines.deadline_ns
+            bridge.prepare_tick(offset_ns / 1e9)
             if pacing is not None:
                 pacing.begin(deadline)
             wake = deadlines.wait(io.sleep, poll)

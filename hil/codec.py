@@ -56,7 +56,7 @@ class Layout:
 
     __slots__ = (
         "cls", "msg_id", "crc_extra", "crc_extra_byte", "struct", "size", "_wire", "_pick", "_fields", "_chars",
-        "_names", "_template",
+        "_names", "_template", "_wire_args",
     )
 
     def __init__(self, cls: type[mavlink.MAVLink_message]) -> None:
@@ -75,6 +75,8 @@ class Layout:
             (f"_{name}_raw" if kinds[name] == "char" and f"_{name}_raw" in _init_names(cls) else name, lengths[w] > 1)
             for w, name in enumerate(cls.ordered_fieldnames)
         )
+        # packing from declaration-order arguments (the ``<name>_encode`` order): which argument each wire field is
+        self._wire_args = tuple((orders.index(w), lengths[w] > 1) for w in range(len(lengths)))
         # unpacking: declaration-order slices of the unpacked tuple
         self._fields = tuple((starts[orders[i]], lengths[orders[i]]) for i in range(len(cls.fieldnames)))
         self._pick: Callable[[tuple[Any, ...]], Any] | None = None
@@ -99,6 +101,30 @@ class Layout:
             else:
                 values.append(getattr(message, name))
         return self.struct.pack(*values)
+
+    def payload_of(self, *fields: Any) -> bytes:
+        """The full payload of the message whose fields, in declaration order, are ``fields``.
+
+        What :meth:`payload` gives for ``cls(*fields)``, without building the
+        object; for classes without ``char`` fields (their ``__init__`` only
+        stores its arguments), which is every message a flight sends.
+        """
+        if self._chars:
+            return self.payload(self.cls(*fields))
+        values: list[Any] = []
+        for i, spread in self._wire_args:
+            if spread:
+                values.extend(fields[i])
+            else:
+                values.append(fields[i])
+        return self.struct.pack(*values)
+
+    def wire_index(self, name: str) -> int:
+        """Where field ``name`` starts in the tuple :func:`single_frame` returns (arrays take consecutive places)."""
+        try:
+            return self._fields[self._names.index(name)][0]
+        except ValueError:
+            raise KeyError(f"{self.cls.msgname} has no field {name!r}; it has {list(self._names)}") from None
 
     def frame(self, payload: bytes, *, seq: int, system_id: int, component_id: int) -> bytes:
         """An unsigned MAVLink 2 frame around ``payload`` (trailing zeros dropped, as pymavlink does)."""
@@ -209,6 +235,39 @@ def _decode_frame(frame: bytes | bytearray, layout: Layout) -> mavlink.MAVLink_m
     msg._crc = _CRC.unpack_from(frame, body_end)[0]
     msg._header = mavlink.MAVLink_header(msg_id, frame[2], frame[3], mlen, frame[4], frame[5], frame[6])
     return msg
+
+
+def single_frame(data: bytes) -> tuple[Layout, int, int, tuple[Any, ...]] | None:
+    """A datagram that is exactly one whole, valid MAVLink 2 frame of the dialect, unpacked and nothing more.
+
+    ``(layout, system_id, component_id, values)``: ``values`` is the payload
+    (zero-padded) unpacked in wire order, arrays spread
+    (:meth:`Layout.wire_index` says where a field is). No message object is
+    built: this is the read a tick waits for. ``None`` for anything
+    :func:`decode_datagram` would decline, and for more than one frame.
+    """
+    n = len(data)
+    if n < HEADER_LEN_V2 + CRC_LEN or data[0] != MAGIC_V2:
+        return None
+    flags = data[2]
+    if flags & ~IFLAG_SIGNED:
+        return None
+    body_end = HEADER_LEN_V2 + data[1]
+    if body_end + CRC_LEN + (SIGNATURE_LEN if flags else 0) != n:
+        return None
+    msg_id = data[7] | (data[8] << 8) | (data[9] << 16)
+    layout = _LAYOUTS_BY_ID.get(msg_id) or layout_for_id(msg_id)
+    if layout is None:
+        return None
+    if x25_crc(data[1:body_end] + layout.crc_extra_byte) != data[body_end] | (data[body_end + 1] << 8):
+        return None
+    payload = data[HEADER_LEN_V2:body_end]
+    size = layout.size
+    if len(payload) < size:
+        payload += bytes(size - len(payload))
+    elif len(payload) > size:
+        payload = payload[:size]
+    return layout, data[5], data[6], layout.struct.unpack(payload)
 
 
 def decode_datagram(data: bytes) -> list[mavlink.MAVLink_message] | None:

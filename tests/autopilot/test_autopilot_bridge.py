@@ -332,3 +332,35 @@ def test_fresh_telemetry_arrival_needs_both_measurements_after_the_last_used(pap
     assert bridge.fresh_telemetry_arrival(1_500) is None  # the airspeed is still the old one
     bridge.on_packet(vehicle.vfr_hud(201.5), 3_200)
     assert bridge.fresh_telemetry_arrival(1_500) == 3_200
+
+
+@pytest.mark.parametrize("measurement", ["vfr_hud_attitude", "hil_state"])
+def test_measurements_read_from_their_fields_are_the_message_path(paper, vehicle_encoder, measurement) -> None:
+    # A measurement alone in its datagram is read without a pymavlink object (the path a tick waits for);
+    # a bridge without that path must record, count and command exactly the same. prepare_tick (done before
+    # a real-time wait, sometimes for another instant) must not change a tick either.
+    fields, objects = (Bridge(paper.controller, _scenario(), FlyConfig(measurement=measurement)) for _ in range(2))
+    objects._field_readers = {}
+    read_by_fields: list[int] = []
+    for msg_id, read in list(fields._field_readers.items()):
+        fields._field_readers[msg_id] = lambda v, a, read=read, msg_id=msg_id: (read_by_fields.append(msg_id), read(v, a))
+    vehicle, stranger = vehicle_encoder(), vehicle_encoder(system=7)
+    for k in range(120):
+        t = k * PERIOD_NS + 100
+        airspeed = math.nan if k == 40 else 900.0 if k == 41 else 201.0 + 0.01 * k
+        frames = [vehicle.vfr_hud(airspeed), vehicle.attitude(0.04 + 0.001 * (k % 9), k * 20, roll_rad=0.01),
+                  vehicle.hil_state(k * 20_000, 201.0 if k != 40 else 0.0, 0.04), stranger.vfr_hud(150.0)]
+        if k % 25 == 0:
+            frames.insert(0, vehicle.heartbeat())
+        for bridge in (fields, objects):
+            for i, frame in enumerate(frames):
+                bridge.on_packet(frame, t - 500 + i)
+        fields.prepare_tick(k * 0.02 if k % 3 else 99.0)
+        a, b = fields.tick(t, k * 0.02), objects.tick(t, k * 0.02)
+        assert (a.packets, a.command, a.engaged, a.measured) == (b.packets, b.command, b.engaged, b.measured)
+        assert a.records == b.records
+        assert all(isinstance(payload, dict) for _, _, payload in a.records)
+    assert fields.counters == objects.counters
+    assert fields.counters.other_system == 120 and fields.counters.rejected
+    assert fields.counters.engages >= 2  # engaged, failed safe on the bad airspeed, engaged again
+    assert len(read_by_fields) == 3 * 120  # the vehicle's three measurements of every tick took the field path

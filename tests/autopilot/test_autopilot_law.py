@@ -174,3 +174,23 @@ def test_hold_and_engage_drop_a_pending_update(paper) -> None:
     law.output(error)
     law.engage(error, [0.01, 0.5])
     assert law.step(error).command == pytest.approx((0.01, 0.5), abs=1e-12)
+
+
+def test_the_two_by_two_law_written_out_is_the_general_law_bit_for_bit(paper) -> None:
+    # The airspeed/pitch law takes a loop-free path (it runs between a measurement and its command); forcing the
+    # general path on an identical law must give the same numbers exactly, through saturation.
+    c = paper.controller
+    fast, general = _law(c), _law(c)
+    general._two = False
+    rng = np.random.default_rng(11)
+    saturated = 0
+    for k in range(400):
+        setpoint = [201.0 + (30.0 if 100 <= k < 250 else 0.0), 0.04 + (0.05 if 300 <= k < 320 else 0.0)]
+        measured = [201.0 + rng.normal(0, 0.5), 0.04 + rng.normal(0, 0.01)]
+        e_fast, e_general = fast.error_model(setpoint, measured), general.error_model(setpoint, measured)
+        assert e_fast == e_general
+        a, b = fast.step(e_fast), general.step(e_general)
+        assert a == b
+        assert np.array_equal(fast.state, general.state)
+        saturated += any(a.saturated)
+    assert 0 < saturated < 400

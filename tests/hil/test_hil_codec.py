@@ -90,7 +90,41 @@ def test_every_message_packs_and_decodes_as_pymavlink(cls):
         assert ours == expected
         assert codec.decode_datagram(ours) is not None
         [decoded] = codec.decode_datagram(ours)
-        _assert_same_message(decoded, mavlink.MAVLink(None).decode(bytearray(expected)))
+        theirs = mavlink.MAVLink(None).decode(bytearray(expected))
+        _assert_same_message(decoded, theirs)
+        # the object-free paths: the payload from the encode arguments, the fields from one frame by name
+        layout = codec.layout_of(cls)
+        values = _values(cls, rng, zero_tail=trial % 2 == 1)
+        assert layout.payload_of(*values) == layout.payload(cls(*values))
+        single = codec.single_frame(ours)
+        assert single is not None
+        got_layout, system_id, component_id, wire = single
+        assert (got_layout, system_id, component_id) == (layout, mav.srcSystem, mav.srcComponent)
+        for name, length in zip(cls.fieldnames, cls.array_lengths_by_name()):
+            start = layout.wire_index(name)
+            if cls.fieldtypes[cls.fieldnames.index(name)] == "char":  # one bytes value, whatever its length
+                value = wire[start].rstrip(b"\x00")
+                if value != getattr(theirs, name):  # pymavlink turns some char fields into text
+                    assert value.decode("ascii", "ignore") == getattr(theirs, name), name
+                continue
+            value = list(wire[start:start + length]) if length else wire[start]
+            assert _same(value, getattr(theirs, name)), name
+
+
+def test_a_field_the_message_does_not_have_is_named_in_the_error():
+    with pytest.raises(KeyError, match="ATTITUDE has no field 'airspeed'"):
+        codec.layout_of(mavlink.MAVLink_attitude_message).wire_index("airspeed")
+
+
+def test_a_signed_frame_is_one_frame_and_two_frames_are_not():
+    mav = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+    frame = mav.attitude_encode(10, 0.1, 0.2, 0.3, 0, 0, 0).pack(mav)
+    body = bytes([frame[0], frame[1], codec.IFLAG_SIGNED]) + frame[3:-codec.CRC_LEN]  # the flag is under the CRC
+    crc = codec.x25_crc(body[1:] + codec.layout_of(mavlink.MAVLink_attitude_message).crc_extra_byte)
+    signed = body + struct.pack("<H", crc) + bytes(codec.SIGNATURE_LEN)
+    assert codec.single_frame(signed)[3] == codec.single_frame(frame)[3]
+    assert codec.single_frame(frame + frame) is None
+    assert codec.decode_datagram(frame + frame) is not None
 
 
 def test_the_crc_is_mavlinks_x25():
@@ -124,9 +158,11 @@ def test_anything_unusual_is_declined_for_the_careful_parser(damage):
     mav = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
     frame = mav.attitude_encode(10, 0.1, 0.2, 0.3, 0, 0, 0).pack(mav)
     assert codec.decode_datagram(damage(frame)) is None
+    assert codec.single_frame(damage(frame)) is None
 
 
 def test_a_mavlink1_frame_is_declined():
     mav = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
     frame = mav.attitude_encode(10, 0.1, 0.2, 0.3, 0, 0, 0).pack(mav, force_mavlink1=True)
     assert codec.decode_datagram(frame) is None
+    assert codec.single_frame(frame) is None
