@@ -46,6 +46,7 @@ Real-time keys (README, "The loop"; :mod:`autopilot.scheduler`)::
     cpu_dma_latency_us = 0              # hold the machine's CPU idle wake-up latency (root; default: leave it)
     align_to_telemetry = true           # once, put the deadlines just after the telemetry's arrival phase
     tick_on_telemetry = true            # aligned: a tick runs as soon as its fresh telemetry is in
+    warm_tick_path = true               # ticking on telemetry: rehearse the tick's code before each spin
 """
 
 from __future__ import annotations
@@ -214,7 +215,12 @@ class FlyConfig:
     ``tick_on_telemetry``: once aligned, the spin before each deadline
     covers the telemetry's arrival window and reads the link; the tick runs
     as soon as fresh airspeed and pitch are both in, at most that window
-    before its deadline, else at the deadline.
+    before its deadline, else at the deadline. ``warm_tick_path``: while
+    ticking on telemetry, before the quiet stretch of each wait, a rehearsal
+    bridge that flies nothing runs the tick's code on the last datagrams
+    (:meth:`autopilot.bridge.Bridge.rehearse`; nothing it makes is sent or
+    logged), so that the processor's caches hold that code when the
+    measurement arrives.
     """
 
     connect: str | None = None
@@ -254,6 +260,7 @@ class FlyConfig:
     cpu_dma_latency_us: int | None = None
     align_to_telemetry: bool = True
     tick_on_telemetry: bool = True
+    warm_tick_path: bool = True
     controller_sha256: str | None = None
     signing_key: str | None = None
     signing_link_id: int = 0
@@ -310,6 +317,7 @@ class FlyConfig:
         _check_bool("spin_adaptive", self.spin_adaptive)
         _check_bool("align_to_telemetry", self.align_to_telemetry)
         _check_bool("tick_on_telemetry", self.tick_on_telemetry)
+        _check_bool("warm_tick_path", self.warm_tick_path)
         _check_number("spin_max_us", self.spin_max_us, 0.0, 5000.0, open_lo=True)
         if self.cpu_dma_latency_us is not None:
             _check_int("cpu_dma_latency_us", self.cpu_dma_latency_us, 0, CPU_DMA_LATENCY_MAX_US)

@@ -33,6 +33,7 @@ from __future__ import annotations
 import math
 import signal
 import time
+from collections import deque
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -42,6 +43,7 @@ import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
 from autopilot.bridge import Bridge, TickOutput
+from autopilot.collector import SlackCollector
 from autopilot.errors import LinkError
 from autopilot.recording import Recorder
 from autopilot.scheduler import (
@@ -58,6 +60,8 @@ from autopilot.scheduler import (
 TOPIC_IN = "/mavlink/in"
 TOPIC_OUT = "/mavlink/out"
 TOPIC_TIMING = "/loop_timing"
+#: How many of the last datagrams read a rehearsal (``warm_tick_path``) runs the tick's code on: one sample's.
+REHEARSAL_DATAGRAMS = 2
 _MAX_READS_PER_DRAIN = 2000
 _NS_PER_S = 1_000_000_000
 
@@ -239,7 +243,7 @@ def _hello_encoder(bridge: Bridge) -> Any:
 class _Io:
     """The link, the recorder and the bridge, wired together for one flight."""
 
-    __slots__ = ("bridge", "link", "recorder", "clock", "reads", "aged", "floor_ns")
+    __slots__ = ("bridge", "link", "recorder", "clock", "reads", "aged", "floor_ns", "recent", "collector")
 
     def __init__(self, bridge: Bridge, link: Any, recorder: Recorder, clock: Callable[[], int]) -> None:
         self.bridge, self.link, self.recorder, self.clock = bridge, link, recorder, clock
@@ -249,6 +253,10 @@ class _Io:
         #: No arrival is stamped before this (just after the last tick's snapshot): a packet read after a
         #: tick counts as arrived after it, so replay feeds it to the next tick, as the flight did.
         self.floor_ns = 0
+        #: The last datagrams read, for a rehearsal of the tick's code (``warm_tick_path``).
+        self.recent: deque[bytes] = deque(maxlen=REHEARSAL_DATAGRAMS)
+        #: Python's garbage collection, between ticks (entered by :func:`fly` for the flight's loop).
+        self.collector = SlackCollector()
 
     def drain(self) -> int:
         """Read everything waiting, stamping and recording each read; return how many."""
@@ -268,6 +276,7 @@ class _Io:
         self.recorder.record_raw(TOPIC_IN, arrival, data)
         self.bridge.on_packet(data, arrival)
         self.reads += 1
+        self.recent.append(data)
         return True
 
     def sleep(self, timeout_s: float) -> None:
@@ -377,10 +386,14 @@ def fly(
     try:
         wait_for_vehicle(io, cfg.heartbeat_wait_s, stop)
         wall_start = clock()
-        if cfg.lockstep:
-            _lockstep_loop(io, series, state, duration_s, stop, on_tick)
-        else:
-            _realtime_loop(io, series, state, duration_s, stop, on_tick)
+        with io.collector:
+            if cfg.lockstep:
+                _lockstep_loop(io, series, state, duration_s, stop, on_tick)
+            else:
+                _realtime_loop(io, series, state, duration_s, stop, on_tick)
+        now = clock()
+        io.recorder.record("/events", now, _log_event(now, LEVEL_INFO, "loop", io.collector.describe()))
+        series.events.append((now, "loop", LEVEL_INFO, io.collector.describe()))
         if stop:
             ended = stop.reason or "stop"
     except BaseException as exc:
@@ -440,7 +453,9 @@ class _TelemetryPacing:
     Once aligned, the spin covers the arrival window and, with
     ``tick_on_telemetry``, :meth:`poll` ends the wait as soon as fresh
     airspeed and pitch that came in this tick's window are in. Re-alignment
-    turns that off until the new phase is known.
+    turns that off until the new phase is known. While ticks run on their
+    telemetry, with ``warm_tick_path``, :meth:`warm` rehearses the tick's
+    code on an understudy bridge before the spin (:meth:`Bridge.rehearse`).
     """
 
     def __init__(self, io: _Io, deadlines: Any, note: Callable[[int, str], None]) -> None:
@@ -451,10 +466,21 @@ class _TelemetryPacing:
         self.used_arrival: int | None = None
         self.window_start = 0
         self.fresh: int | None = None  # the arrival that let the tick run early (poll), else None
+        self.flight_time_s = 0.0
+        warming = self.config.tick_on_telemetry and self.config.warm_tick_path
+        self.understudy = io.bridge.understudy() if warming else None
+        self.rehearsals = 0
 
-    def begin(self, deadline_ns: int) -> None:
+    def begin(self, deadline_ns: int, flight_time_s: float) -> None:
         self.window_start = deadline_ns - self.deadlines.window_ns - self.deadlines.spin_ns
         self.fresh = None
+        self.flight_time_s = flight_time_s
+
+    def warm(self) -> None:
+        """Before the spin: the tick's code once on the last datagrams, on the understudy (ticking on telemetry)."""
+        if self.early_ok and self.understudy is not None and self.io.recent:
+            self.understudy.rehearse(tuple(self.io.recent), self.io.clock(), self.flight_time_s)
+            self.rehearsals += 1
 
     def poll(self) -> bool:
         """One read; whether the tick may run now.
@@ -524,6 +550,7 @@ def _realtime_loop(
             return False
 
         poll = read_only if pacing is None else pacing.poll
+        warm = None if pacing is None or pacing.understudy is None else pacing.warm
         duration_ns = round(duration_s * _NS_PER_S)
         bridge = io.bridge
         while not stop:
@@ -533,8 +560,8 @@ def _realtime_loop(
             deadline = deadlines.deadline_ns
             bridge.prepare_tick(offset_ns / 1e9)
             if pacing is not None:
-                pacing.begin(deadline)
-            wake = deadlines.wait(io.sleep, poll)
+                pacing.begin(deadline, offset_ns / 1e9)
+            wake = deadlines.wait(io.sleep, poll, warm)
             io.drain()
             tick_ns = clock()
             io.floor_ns = tick_ns + 1
@@ -549,6 +576,10 @@ def _realtime_loop(
                 pacing.after_tick(deadline, out, state)
             deadlines.advance()
             state["overruns"] = deadlines.overruns
+            io.collector.collect()
+        if pacing is not None and pacing.understudy is not None:
+            note(LEVEL_INFO, f"rehearsed the tick's code before {pacing.rehearsals} of {state['ticks']} spins "
+                             "(warm_tick_path; from the alignment on)")
         if deadlines.margin is not None:
             note(LEVEL_INFO, deadlines.margin.describe())
     finally:
@@ -607,6 +638,7 @@ def _lockstep_loop(
         state["ticks"] += 1
         state["flight_time_s"] = flight_time_s
         let_the_recorder_catch_up(io.recorder)
+        io.collector.collect()
 
 
 def _spin_for_frame(io: _Io, handled: int, spin_ns: int) -> bool:

@@ -113,8 +113,14 @@ def test_a_real_time_flight_aligns_its_grid_when_asked(paper, list_recorder, ali
         assert result.aligned_at_tick >= 50 + 25  # 1 s to settle, then 25 new samples
     else:
         assert aligned == [] and result.aligned_at_tick is None and result.alignments == 0
+    rehearsed = [m for m in events if m.startswith("rehearsed the tick's code")]
+    assert len(rehearsed) == (1 if align and on_telemetry else 0)  # warm_tick_path (default) needs both
+    loop = [p["message"] for _, p in list_recorder.topic("/events") if p["name"] == "loop"]
+    assert len(loop) == 1 and loop[0].startswith("garbage collection between ticks")
     if align and on_telemetry:
-        assert early, "no tick ran on its telemetry's arrival"
+        assert early, f"no tick ran on its telemetry's arrival: {events}"
+        # the understudy rehearsed the tick's code before spins that could end on the telemetry
+        assert 0 < int(rehearsed[0].split(" before ")[1].split(" of ")[0]) <= len(timing), events
         assert min(p["tick"] for p in early) >= 50 + 25  # never before the grid is aligned
         for p in early:  # before its deadline, after the telemetry that completed its input
             assert p["wake_mono_ns"] < p["deadline_mono_ns"] and p["lateness_us"] >= 0.0
