@@ -477,9 +477,17 @@ class _TelemetryPacing:
         self.flight_time_s = flight_time_s
 
     def warm(self) -> None:
-        """Before the spin: the tick's code once on the last datagrams, on the understudy (ticking on telemetry)."""
+        """Before the spin: the tick's code once on the last datagrams, on the understudy (ticking on telemetry).
+
+        A rehearsal only warms caches: one that fails stops the rehearsals, with a warning, and the flight goes on.
+        """
         if self.early_ok and self.understudy is not None and self.io.recent:
-            self.understudy.rehearse(tuple(self.io.recent), self.io.clock(), self.flight_time_s)
+            try:
+                self.understudy.rehearse(tuple(self.io.recent), self.io.clock(), self.flight_time_s)
+            except Exception as exc:  # noqa: BLE001 - whatever it was, the real bridge flies on without rehearsals
+                self.understudy = None
+                self.note(LEVEL_WARNING, f"rehearsals of the tick's code stopped (warm_tick_path): {exc!r}")
+                return
             self.rehearsals += 1
 
     def poll(self) -> bool:

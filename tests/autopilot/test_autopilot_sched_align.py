@@ -176,3 +176,34 @@ def test_without_realign_after_the_alignment_is_once():
     assert aligner.alignments == 1 and not aligner.realigning
     with pytest.raises(AutopilotError, match="realign_after"):
         PhaseAligner(PERIOD, settle_ticks=0, samples=16, realign_after=0)
+
+
+def test_a_failing_rehearsal_stops_the_rehearsals_and_not_the_flight(paper, vehicle_encoder) -> None:
+    import time
+
+    from autopilot.bridge import LEVEL_WARNING
+    from autopilot.recording import NullRecorder
+    from autopilot.runner import _Io, _TelemetryPacing
+    from autopilot.scheduler import DeadlineClock
+
+    bridge = Bridge(paper.controller, parse_scenario_toml("name = 'hold'\nduration_s = 5.0\n", source="hold"),
+                    FlyConfig())
+    io = _Io(bridge, object(), NullRecorder(), time.monotonic_ns)
+    notes: list[tuple[int, str]] = []
+    pacing = _TelemetryPacing(io, DeadlineClock(PERIOD), lambda level, message: notes.append((level, message)))
+    vehicle = vehicle_encoder()
+    io.recent.extend([vehicle.vfr_hud(201.0), vehicle.attitude(0.04)])
+    pacing.warm()
+    assert pacing.rehearsals == 0  # not before ticks may run on their telemetry (aligned)
+    pacing.early_ok = True
+    pacing.warm()
+    assert pacing.rehearsals == 1 and notes == []
+
+    def fails(*args: object) -> None:
+        raise ValueError("a datagram the understudy chokes on")
+
+    pacing.understudy.rehearse = fails
+    pacing.warm()
+    pacing.warm()
+    assert pacing.understudy is None and pacing.rehearsals == 1
+    assert len(notes) == 1 and notes[0][0] == LEVEL_WARNING and "chokes on" in notes[0][1]
