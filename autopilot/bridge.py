@@ -82,7 +82,7 @@ _UINT16_MAX = 65535
 
 
 def _fields(cls: type, *names: str) -> operator.itemgetter:
-    """Picks ``names`` from the wire-order values :func:`hil.codec.single_frame` gives for ``cls``."""
+    """Picks ``names`` from the wire-order values :func:`hil.codec.unpack_datagram` gives for ``cls``."""
     layout = codec.layout_of(cls)
     return operator.itemgetter(*(layout.wire_index(name) for name in names))
 
@@ -389,19 +389,17 @@ class Bridge:
         self.counters.chunks += 1
         if self._datagrams:
             # whole valid MAVLink 2 frames (the usual datagram) take the compiled codec; anything else pymavlink's parser.
-            # A measurement alone in its datagram (what a tick waits for) is read from its fields, without a message object.
-            single = codec.single_frame(data)
-            if single is not None:
-                layout, system_id, _, values = single
-                read = self._field_readers.get(layout.msg_id)
-                if read is None:
-                    self._on_message(codec.decode_frame(data), arrival_mono_ns)
-                    return
-                self.counters.messages += 1
-                if system_id != self.config.target_system:
-                    self.counters.other_system += 1
-                    return
-                read(values, arrival_mono_ns)
+            # A datagram of measurements only (what a tick waits for) is read from their fields, without message objects.
+            frames = codec.unpack_datagram(data)
+            readers = self._field_readers
+            if frames is not None and all(frame[0].msg_id in readers for frame in frames):
+                target, counters = self.config.target_system, self.counters
+                for layout, system_id, _, values, _, _ in frames:
+                    counters.messages += 1
+                    if system_id != target:
+                        counters.other_system += 1
+                    else:
+                        readers[layout.msg_id](values, arrival_mono_ns)
                 return
             messages = codec.decode_datagram(data)
             if messages is not None:

@@ -120,7 +120,7 @@ class Layout:
         return self.struct.pack(*values)
 
     def wire_index(self, name: str) -> int:
-        """Where field ``name`` starts in the tuple :func:`single_frame` returns (arrays take consecutive places)."""
+        """Where field ``name`` starts in the values :func:`unpack_datagram` gives (arrays take consecutive places)."""
         try:
             return self._fields[self._names.index(name)][0]
         except ValueError:
@@ -237,67 +237,59 @@ def _decode_frame(frame: bytes | bytearray, layout: Layout) -> mavlink.MAVLink_m
     return msg
 
 
-def single_frame(data: bytes) -> tuple[Layout, int, int, tuple[Any, ...]] | None:
-    """A datagram that is exactly one whole, valid MAVLink 2 frame of the dialect, unpacked and nothing more.
+def unpack_datagram(data: bytes) -> list[tuple[Layout, int, int, tuple[Any, ...], int, int]] | None:
+    """Every frame of a datagram made only of whole, valid MAVLink 2 frames of the dialect, unpacked, no objects.
 
-    ``(layout, system_id, component_id, values)``: ``values`` is the payload
-    (zero-padded) unpacked in wire order, arrays spread
-    (:meth:`Layout.wire_index` says where a field is). No message object is
-    built: this is the read a tick waits for. ``None`` for anything
-    :func:`decode_datagram` would decline, and for more than one frame.
-    """
-    n = len(data)
-    if n < HEADER_LEN_V2 + CRC_LEN or data[0] != MAGIC_V2:
-        return None
-    flags = data[2]
-    if flags & ~IFLAG_SIGNED:
-        return None
-    body_end = HEADER_LEN_V2 + data[1]
-    if body_end + CRC_LEN + (SIGNATURE_LEN if flags else 0) != n:
-        return None
-    msg_id = data[7] | (data[8] << 8) | (data[9] << 16)
-    layout = _LAYOUTS_BY_ID.get(msg_id) or layout_for_id(msg_id)
-    if layout is None:
-        return None
-    if x25_crc(data[1:body_end] + layout.crc_extra_byte) != data[body_end] | (data[body_end + 1] << 8):
-        return None
-    payload = data[HEADER_LEN_V2:body_end]
-    size = layout.size
-    if len(payload) < size:
-        payload += bytes(size - len(payload))
-    elif len(payload) > size:
-        payload = payload[:size]
-    return layout, data[5], data[6], layout.struct.unpack(payload)
-
-
-def decode_datagram(data: bytes) -> list[mavlink.MAVLink_message] | None:
-    """Every message of a datagram made only of whole, valid MAVLink 2 frames of the dialect.
-
-    ``None`` when anything else is in it (a MAVLink 1 frame, an unknown id, a
-    bad checksum, unknown incompatibility flags, a truncated frame, stray
-    bytes, an empty datagram): the
-    caller then parses it the careful way, counting what is wrong.
+    Per frame ``(layout, system_id, component_id, values, start, end)``:
+    ``values`` is the payload (zero-padded) unpacked in wire order, arrays
+    spread (:meth:`Layout.wire_index` says where a field is), and the frame is
+    ``data[start:end]``. No message object is built: this is the read a tick
+    waits for. ``None`` when anything else is in the datagram (a MAVLink 1
+    frame, an unknown id, a bad checksum, unknown incompatibility flags, a
+    truncated frame, stray bytes, an empty datagram).
     """
     out = []
     i, n = 0, len(data)
     if n == 0:
         return None
     while i < n:
-        if n - i < HEADER_LEN_V2 + CRC_LEN or data[i] != MAGIC_V2 or data[i + 2] & ~IFLAG_SIGNED:
+        if n - i < HEADER_LEN_V2 + CRC_LEN or data[i] != MAGIC_V2:
             return None
-        mlen = data[i + 1]
-        body_end = i + HEADER_LEN_V2 + mlen
-        total = body_end + CRC_LEN + (SIGNATURE_LEN if data[i + 2] & IFLAG_SIGNED else 0)
+        flags = data[i + 2]
+        if flags & ~IFLAG_SIGNED:
+            return None
+        body_end = i + HEADER_LEN_V2 + data[i + 1]
+        total = body_end + CRC_LEN + (SIGNATURE_LEN if flags else 0)
         if total > n:
             return None
-        layout = layout_for_id(data[i + 7] | (data[i + 8] << 8) | (data[i + 9] << 16))
+        msg_id = data[i + 7] | (data[i + 8] << 8) | (data[i + 9] << 16)
+        layout = _LAYOUTS_BY_ID.get(msg_id) or layout_for_id(msg_id)
         if layout is None:
             return None
-        if not checksum_ok(data, i, body_end, layout.crc_extra):
+        if x25_crc(data[i + 1:body_end] + layout.crc_extra_byte) != data[body_end] | (data[body_end + 1] << 8):
             return None
-        try:
-            out.append(_decode_frame(data[i:total], layout))
-        except (struct.error, TypeError, ValueError):
-            return None
+        payload = data[i + HEADER_LEN_V2:body_end]
+        size = layout.size
+        if len(payload) < size:
+            payload += bytes(size - len(payload))
+        elif len(payload) > size:
+            payload = payload[:size]
+        out.append((layout, data[i + 5], data[i + 6], layout.struct.unpack(payload), i, total))
         i = total
     return out
+
+
+def decode_datagram(data: bytes) -> list[mavlink.MAVLink_message] | None:
+    """Every message of a datagram made only of whole, valid MAVLink 2 frames of the dialect.
+
+    ``None`` when :func:`unpack_datagram` declines it, or a frame does not
+    make a message: the caller then parses it the careful way, counting
+    what is wrong.
+    """
+    frames = unpack_datagram(data)
+    if frames is None:
+        return None
+    try:
+        return [_decode_frame(data[start:end], layout) for layout, _, _, _, start, end in frames]
+    except (struct.error, TypeError, ValueError):
+        return None

@@ -336,9 +336,10 @@ def test_fresh_telemetry_arrival_needs_both_measurements_after_the_last_used(pap
 
 @pytest.mark.parametrize("measurement", ["vfr_hud_attitude", "hil_state"])
 def test_measurements_read_from_their_fields_are_the_message_path(paper, vehicle_encoder, measurement) -> None:
-    # A measurement alone in its datagram is read without a pymavlink object (the path a tick waits for);
-    # a bridge without that path must record, count and command exactly the same. prepare_tick (done before
-    # a real-time wait, sometimes for another instant) must not change a tick either.
+    # A datagram of measurements only, one (real time) or several (a lockstep frame), is read without pymavlink
+    # objects (the path a tick waits for); a bridge without that path must record, count and command exactly the
+    # same. A datagram with anything else in it takes the message path. prepare_tick (done before a real-time wait,
+    # sometimes for another instant) must not change a tick either.
     fields, objects = (Bridge(paper.controller, _scenario(), FlyConfig(measurement=measurement)) for _ in range(2))
     objects._field_readers = {}
     read_by_fields: list[int] = []
@@ -350,11 +351,14 @@ def test_measurements_read_from_their_fields_are_the_message_path(paper, vehicle
         airspeed = math.nan if k == 40 else 900.0 if k == 41 else 201.0 + 0.01 * k
         frames = [vehicle.vfr_hud(airspeed), vehicle.attitude(0.04 + 0.001 * (k % 9), k * 20, roll_rad=0.01),
                   vehicle.hil_state(k * 20_000, 201.0 if k != 40 else 0.0, 0.04), stranger.vfr_hud(150.0)]
+        datagrams = list(frames) if k % 2 else [b"".join(frames[:3]), frames[3]]  # one per message, or a lockstep frame
         if k % 25 == 0:
-            frames.insert(0, vehicle.heartbeat())
+            datagrams.insert(0, vehicle.heartbeat())
+        if k % 10 == 5:  # a heartbeat in the measurements' datagram: all of it takes the message path
+            datagrams = [vehicle.heartbeat() + b"".join(frames[:3]), frames[3]]
         for bridge in (fields, objects):
-            for i, frame in enumerate(frames):
-                bridge.on_packet(frame, t - 500 + i)
+            for i, datagram in enumerate(datagrams):
+                bridge.on_packet(datagram, t - 500 + i)
         fields.prepare_tick(k * 0.02 if k % 3 else 99.0)
         a, b = fields.tick(t, k * 0.02), objects.tick(t, k * 0.02)
         assert (a.packets, a.command, a.engaged, a.measured) == (b.packets, b.command, b.engaged, b.measured)
@@ -363,7 +367,7 @@ def test_measurements_read_from_their_fields_are_the_message_path(paper, vehicle
     assert fields.counters == objects.counters
     assert fields.counters.other_system == 120 and fields.counters.rejected
     assert fields.counters.engages >= 2  # engaged, failed safe on the bad airspeed, engaged again
-    assert len(read_by_fields) == 3 * 120  # the vehicle's three measurements of every tick took the field path
+    assert len(read_by_fields) == 3 * (120 - 12)  # the vehicle's measurements took the field path, but for k % 10 == 5
 
 
 def test_an_understudy_rehearses_the_engaged_tick_and_keeps_nothing(paper, vehicle_encoder) -> None:

@@ -96,10 +96,10 @@ def test_every_message_packs_and_decodes_as_pymavlink(cls):
         layout = codec.layout_of(cls)
         values = _values(cls, rng, zero_tail=trial % 2 == 1)
         assert layout.payload_of(*values) == layout.payload(cls(*values))
-        single = codec.single_frame(ours)
-        assert single is not None
-        got_layout, system_id, component_id, wire = single
-        assert (got_layout, system_id, component_id) == (layout, mav.srcSystem, mav.srcComponent)
+        unpacked = codec.unpack_datagram(ours)
+        assert unpacked is not None and len(unpacked) == 1
+        got_layout, system_id, component_id, wire, start, end = unpacked[0]
+        assert (got_layout, system_id, component_id, start, end) == (layout, mav.srcSystem, mav.srcComponent, 0, len(ours))
         for name, length in zip(cls.fieldnames, cls.array_lengths_by_name()):
             start = layout.wire_index(name)
             if cls.fieldtypes[cls.fieldnames.index(name)] == "char":  # one bytes value, whatever its length
@@ -116,15 +116,17 @@ def test_a_field_the_message_does_not_have_is_named_in_the_error():
         codec.layout_of(mavlink.MAVLink_attitude_message).wire_index("airspeed")
 
 
-def test_a_signed_frame_is_one_frame_and_two_frames_are_not():
+def test_a_signed_frame_unpacks_as_the_unsigned_one_and_frames_come_in_order():
     mav = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
     frame = mav.attitude_encode(10, 0.1, 0.2, 0.3, 0, 0, 0).pack(mav)
     body = bytes([frame[0], frame[1], codec.IFLAG_SIGNED]) + frame[3:-codec.CRC_LEN]  # the flag is under the CRC
     crc = codec.x25_crc(body[1:] + codec.layout_of(mavlink.MAVLink_attitude_message).crc_extra_byte)
     signed = body + struct.pack("<H", crc) + bytes(codec.SIGNATURE_LEN)
-    assert codec.single_frame(signed)[3] == codec.single_frame(frame)[3]
-    assert codec.single_frame(frame + frame) is None
-    assert codec.decode_datagram(frame + frame) is not None
+    assert codec.unpack_datagram(signed)[0][3] == codec.unpack_datagram(frame)[0][3]
+    other = mav.vfr_hud_encode(201.0, 200.0, 90, 60, 1000.0, 0.5).pack(mav)
+    both = codec.unpack_datagram(signed + other)
+    assert [f[0].msg_id for f in both] == [mavlink.MAVLINK_MSG_ID_ATTITUDE, mavlink.MAVLINK_MSG_ID_VFR_HUD]
+    assert [(f[4], f[5]) for f in both] == [(0, len(signed)), (len(signed), len(signed) + len(other))]
 
 
 def test_the_crc_is_mavlinks_x25():
@@ -158,11 +160,11 @@ def test_anything_unusual_is_declined_for_the_careful_parser(damage):
     mav = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
     frame = mav.attitude_encode(10, 0.1, 0.2, 0.3, 0, 0, 0).pack(mav)
     assert codec.decode_datagram(damage(frame)) is None
-    assert codec.single_frame(damage(frame)) is None
+    assert codec.unpack_datagram(damage(frame)) is None
 
 
 def test_a_mavlink1_frame_is_declined():
     mav = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
     frame = mav.attitude_encode(10, 0.1, 0.2, 0.3, 0, 0, 0).pack(mav, force_mavlink1=True)
     assert codec.decode_datagram(frame) is None
-    assert codec.single_frame(frame) is None
+    assert codec.unpack_datagram(frame) is None
