@@ -56,7 +56,7 @@ class Layout:
 
     __slots__ = (
         "cls", "msg_id", "crc_extra", "crc_extra_byte", "struct", "size", "_wire", "_pick", "_fields", "_chars",
-        "_names", "_template", "_wire_args",
+        "_names", "_template", "_wire_args", "_get_wire",
     )
 
     def __init__(self, cls: type[mavlink.MAVLink_message]) -> None:
@@ -74,6 +74,11 @@ class Layout:
         self._wire = tuple(
             (f"_{name}_raw" if kinds[name] == "char" and f"_{name}_raw" in _init_names(cls) else name, lengths[w] > 1)
             for w, name in enumerate(cls.ordered_fieldnames)
+        )
+        # packing a message without arrays: one attrgetter call for the wire-order values
+        self._get_wire = (
+            operator.attrgetter(*(name for name, _ in self._wire))
+            if len(self._wire) > 1 and not any(spread for _, spread in self._wire) else None
         )
         # packing from declaration-order arguments (the ``<name>_encode`` order): which argument each wire field is
         self._wire_args = tuple((orders.index(w), lengths[w] > 1) for w in range(len(lengths)))
@@ -94,6 +99,8 @@ class Layout:
     # ------------------------------------------------------------------ pack
     def payload(self, message: mavlink.MAVLink_message) -> bytes:
         """The full (untruncated) payload of ``message``."""
+        if self._get_wire is not None:
+            return self.struct.pack(*self._get_wire(message))
         values: list[Any] = []
         for name, spread in self._wire:
             if spread:
@@ -128,9 +135,7 @@ class Layout:
 
     def frame(self, payload: bytes, *, seq: int, system_id: int, component_id: int) -> bytes:
         """An unsigned MAVLink 2 frame around ``payload`` (trailing zeros dropped, as pymavlink does)."""
-        end = len(payload)
-        while end > 1 and payload[end - 1] == 0:
-            end -= 1
+        end = max(len(payload.rstrip(b"\x00")), 1)
         msg_id = self.msg_id
         body = _HEADER_V2.pack(MAGIC_V2, end, 0, 0, seq, system_id, component_id, msg_id & 0xFFFF, msg_id >> 16)
         body += payload[:end]
