@@ -401,7 +401,7 @@ class Bridge:
                     else:
                         readers[layout.msg_id](values, arrival_mono_ns)
                 return
-            messages = codec.decode_datagram(data)
+            messages = None if frames is None else codec.decode_datagram(data, frames)
             if messages is not None:
                 for msg in messages:
                     self._on_message(msg, arrival_mono_ns)

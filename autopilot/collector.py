@@ -56,7 +56,7 @@ class SlackCollector:
         if not self._active:
             return None
         counts, thresholds = gc.get_count(), gc.get_threshold()
-        if not thresholds[0] or counts[0] < thresholds[0]:  # the young generation's allocations drive every collection, as in CPython
+        if not thresholds[0] or counts[0] < thresholds[0]:  # as in CPython, young allocations drive every collection
             return None
         generation = max(g for g in range(3) if counts[g] >= thresholds[g])
         start = time.monotonic_ns()

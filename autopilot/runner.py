@@ -391,9 +391,9 @@ def fly(
                 _lockstep_loop(io, series, state, duration_s, stop, on_tick)
             else:
                 _realtime_loop(io, series, state, duration_s, stop, on_tick)
-        now = clock()
-        io.recorder.record("/events", now, _log_event(now, LEVEL_INFO, "loop", io.collector.describe()))
-        series.events.append((now, "loop", LEVEL_INFO, io.collector.describe()))
+        now, collected = clock(), io.collector.describe()
+        io.recorder.record("/events", now, _log_event(now, LEVEL_INFO, "loop", collected))
+        series.events.append((now, "loop", LEVEL_INFO, collected))
         if stop:
             ended = stop.reason or "stop"
     except BaseException as exc:

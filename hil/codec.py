@@ -284,14 +284,19 @@ def unpack_datagram(data: bytes) -> list[tuple[Layout, int, int, tuple[Any, ...]
     return out
 
 
-def decode_datagram(data: bytes) -> list[mavlink.MAVLink_message] | None:
+def decode_datagram(
+    data: bytes, frames: list[tuple[Layout, int, int, tuple[Any, ...], int, int]] | None = None
+) -> list[mavlink.MAVLink_message] | None:
     """Every message of a datagram made only of whole, valid MAVLink 2 frames of the dialect.
 
-    ``None`` when :func:`unpack_datagram` declines it, or a frame does not
-    make a message: the caller then parses it the careful way, counting
-    what is wrong.
+    ``frames``: what :func:`unpack_datagram` gave for ``data``, if the
+    caller has it (it is not worked out again). ``None`` when
+    :func:`unpack_datagram` declines the datagram, or a frame does not make
+    a message: the caller then parses it the careful way, counting what is
+    wrong.
     """
-    frames = unpack_datagram(data)
+    if frames is None:
+        frames = unpack_datagram(data)
     if frames is None:
         return None
     try:
