@@ -119,8 +119,10 @@ def test_a_real_time_flight_aligns_its_grid_when_asked(paper, list_recorder, ali
     assert len(loop) == 1 and loop[0].startswith("garbage collection between ticks")
     if align and on_telemetry:
         assert early, f"no tick ran on its telemetry's arrival: {events}"
-        # the understudy rehearsed the tick's code before spins that could end on the telemetry
-        assert 0 < int(rehearsed[0].split(" before ")[1].split(" of ")[0]) <= len(timing), events
+        # the understudy rehearses only before the spins of the aligned grid; a wait whose link sleep overran into
+        # the spin has no time for it (SCHED_OTHER here), so how many is the host's: the unit tests pin the rest
+        count, of = (int(v) for v in rehearsed[0].split(" before ")[1].split(" spins")[0].split(" of "))
+        assert of == result.ticks and count <= result.ticks - (50 + 25), events  # none before the first alignment
         assert min(p["tick"] for p in early) >= 50 + 25  # never before the grid is aligned
         for p in early:  # before its deadline, after the telemetry that completed its input
             assert p["wake_mono_ns"] < p["deadline_mono_ns"] and p["lateness_us"] >= 0.0
