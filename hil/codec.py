@@ -142,9 +142,12 @@ class Layout:
         return body + _CRC.pack(x25_crc(body[1:] + self.crc_extra_byte))
 
     # ---------------------------------------------------------------- unpack
-    def message(self, payload: bytes) -> mavlink.MAVLink_message:
-        """The message object for a (possibly truncated) payload, as ``cls(*fields)`` builds it."""
-        values = self.fields(payload)
+    def message(self, payload: bytes, wire: tuple[Any, ...] | None = None) -> mavlink.MAVLink_message:
+        """The message object for a (possibly truncated) payload, as ``cls(*fields)`` builds it.
+
+        ``wire``: the payload already unpacked (:meth:`unpack`), not unpacked again.
+        """
+        values = self.fields(payload, wire)
         template = self._template
         if template is None:
             return self.cls(*values)
@@ -154,14 +157,18 @@ class Layout:
         msg.__dict__ = attrs
         return msg
 
-    def fields(self, payload: bytes) -> list[Any]:
-        """Field values in declaration order from a (possibly truncated) payload."""
+    def unpack(self, payload: bytes) -> tuple[Any, ...]:
+        """A (possibly truncated) payload's values in wire order, arrays spread: zero-padded to its size first."""
         size = self.size
         if len(payload) < size:
             payload = payload + bytes(size - len(payload))
         elif len(payload) > size:
             payload = payload[:size]
-        t = self.struct.unpack(payload)
+        return self.struct.unpack(payload)
+
+    def fields(self, payload: bytes, wire: tuple[Any, ...] | None = None) -> list[Any]:
+        """Field values in declaration order from a (possibly truncated) payload (or ``wire``, its :meth:`unpack`)."""
+        t = self.unpack(payload) if wire is None else wire
         if self._pick is not None:
             values = list(self._pick(t))
         else:
@@ -229,11 +236,13 @@ def checksum_ok(data: bytes, start: int, body_end: int, crc_extra: int) -> bool:
     return x25_crc(data[start + 1:body_end] + bytes((crc_extra,))) == _CRC.unpack_from(data, body_end)[0]
 
 
-def _decode_frame(frame: bytes | bytearray, layout: Layout) -> mavlink.MAVLink_message:
+def _decode_frame(
+    frame: bytes | bytearray, layout: Layout, wire: tuple[Any, ...] | None = None
+) -> mavlink.MAVLink_message:
     mlen = frame[1]
     msg_id = layout.msg_id
     body_end = HEADER_LEN_V2 + mlen
-    msg = layout.message(bytes(frame[HEADER_LEN_V2:body_end]))
+    msg = layout.message(bytes(frame[HEADER_LEN_V2:body_end]), wire)
     buf = bytearray(frame)
     msg._msgbuf = buf
     msg._payload = buf[6:body_end]
@@ -271,15 +280,9 @@ def unpack_datagram(data: bytes) -> list[tuple[Layout, int, int, tuple[Any, ...]
         layout = _LAYOUTS_BY_ID.get(msg_id) or layout_for_id(msg_id)
         if layout is None:
             return None
-        if x25_crc(data[i + 1:body_end] + layout.crc_extra_byte) != data[body_end] | (data[body_end + 1] << 8):
+        if not checksum_ok(data, i, body_end, layout.crc_extra):
             return None
-        payload = data[i + HEADER_LEN_V2:body_end]
-        size = layout.size
-        if len(payload) < size:
-            payload += bytes(size - len(payload))
-        elif len(payload) > size:
-            payload = payload[:size]
-        out.append((layout, data[i + 5], data[i + 6], layout.struct.unpack(payload), i, total))
+        out.append((layout, data[i + 5], data[i + 6], layout.unpack(data[i + HEADER_LEN_V2:body_end]), i, total))
         i = total
     return out
 
@@ -300,6 +303,6 @@ def decode_datagram(
     if frames is None:
         return None
     try:
-        return [_decode_frame(data[start:end], layout) for layout, _, _, _, start, end in frames]
+        return [_decode_frame(data[start:end], layout, wire) for layout, _, _, wire, start, end in frames]
     except (struct.error, TypeError, ValueError):
         return None
