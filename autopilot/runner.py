@@ -566,15 +566,16 @@ def _realtime_loop(
             if offset_ns > duration_ns:
                 break
             deadline = deadlines.deadline_ns
-            bridge.prepare_tick(offset_ns / 1e9)
+            flight_time_s = offset_ns / 1e9
+            bridge.prepare_tick(flight_time_s)
             if pacing is not None:
-                pacing.begin(deadline, offset_ns / 1e9)
+                pacing.begin(deadline, flight_time_s)
             wake = deadlines.wait(io.sleep, poll, warm)
             io.drain()
             tick_ns = clock()
             io.floor_ns = tick_ns + 1
             early_due = pacing.early_due(deadline, wake) if pacing is not None else None
-            out = bridge.tick_command(tick_ns, offset_ns / 1e9)
+            out = bridge.tick_command(tick_ns, flight_time_s)
             sent = io.send(out)
             bridge.finish_tick(out)
             _finish_tick(io, series, out, deadline, wake, sent, deadlines.overruns, on_tick, early_due_ns=early_due)
