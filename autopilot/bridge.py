@@ -61,7 +61,7 @@ from autopilot.outputs import (
 )
 from autopilot.scenario import Scenario, parse_scenario_toml
 from autopilot.telemetry import Sample, pitch_roll_from_quaternion, plausibility
-from hil import codec
+from hil.mavlink import codec
 
 LEVEL_DEBUG, LEVEL_INFO, LEVEL_WARNING, LEVEL_ERROR = 1, 2, 3, 4
 
@@ -82,7 +82,7 @@ _UINT16_MAX = 65535
 
 
 def _fields(cls: type, *names: str) -> operator.itemgetter:
-    """Picks ``names`` from the wire-order values :func:`hil.codec.unpack_datagram` gives for ``cls``."""
+    """Picks ``names`` from the wire-order values :func:`hil.mavlink.codec.unpack_datagram` gives for ``cls``."""
     layout = codec.layout_of(cls)
     return operator.itemgetter(*(layout.wire_index(name) for name in names))
 
@@ -149,7 +149,7 @@ def _true_state_payload(
 
 
 def _bad_data_kind(reason: str) -> str:
-    """Rejection kind of a pymavlink ``BAD_DATA`` by its reason (the simulator's names, ``hil/wire.py``)."""
+    """Rejection kind of a pymavlink ``BAD_DATA`` by its reason (the simulator's names, ``hil/mavlink/frames.py``)."""
     if reason.startswith("Bad prefix"):
         return "garbage"
     if "CRC" in reason:

@@ -38,10 +38,11 @@ EXIT_INTERRUPTED = 130
 def _project_errors() -> tuple[type[BaseException], ...]:
     from autopilot.errors import AutopilotError
     from design.errors import DesignError
-    from hil.errors import SimError
+    from hil.mavlink.errors import MavlinkError
+    from hil.sim.errors import SimError
     from logs.errors import LogError
 
-    return (DesignError, SimError, AutopilotError, LogError)
+    return (DesignError, SimError, MavlinkError, AutopilotError, LogError)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -13,96 +13,19 @@ call. It stacks, from the wire up:
    telemetry flows again (the bridge's own rule),
 3. :class:`autopilot.signing.SignedLink` when a signing key is set.
 
-Exposure (:func:`link_exposure`): a socket that accepts datagrams or
-connections from anyone (``udpin:``, ``udp:``, ``tcpin:``) must bind a
-loopback address unless ``allow_remote`` is set, and then a warning is
-returned for the CLI to print. A client socket (``udpout:``) is bound to
-127.0.0.1 when its vehicle is on loopback and is connected to the vehicle's
-address, so the kernel drops datagrams from any other sender
-(:func:`pin_udp_client`); towards a non-loopback vehicle it is reachable from
-that network, which is said too.
+Who may reach the link is :mod:`autopilot.exposure`'s rule.
 """
 
 from __future__ import annotations
 
-import ipaddress
-import socket
 import time
 from collections.abc import Callable
 from types import TracebackType
 from typing import Any
 
 from autopilot.errors import ConfigError, LinkError
-
-#: Schemes whose socket accepts input from any sender.
-LISTENING_SCHEMES = ("udpin", "udp", "tcpin")
-#: Schemes whose socket talks to one given peer.
-CLIENT_SCHEMES = ("udpout", "tcp")
-
-
-def _host_port(url: str) -> tuple[str, str, int] | None:
-    scheme, sep, rest = url.partition(":")
-    if not sep or scheme not in LISTENING_SCHEMES + CLIENT_SCHEMES:
-        return None
-    host, _, port = rest.rpartition(":")
-    return scheme, host, int(port) if port.isdigit() else 0
-
-
-def is_loopback(host: str) -> bool:
-    """Whether ``host`` is a loopback address (``localhost`` counts; other names do not)."""
-    if host == "localhost":
-        return True
-    try:
-        return ipaddress.ip_address(host).is_loopback
-    except ValueError:
-        return False
-
-
-def link_exposure(url: str, *, allow_remote: bool) -> str | None:
-    """A warning when the link can be reached from beyond loopback, ``None`` when it cannot.
-
-    Raises :class:`~autopilot.errors.ConfigError` for a listening socket on a
-    non-loopback address without ``allow_remote``.
-    """
-    parsed = _host_port(url)
-    if parsed is None:
-        return None
-    scheme, host, port = parsed
-    if is_loopback(host):
-        return None
-    if scheme in LISTENING_SCHEMES:
-        if not allow_remote:
-            raise ConfigError(
-                f"connect {url!r}: listens on {host or 'every address'}, beyond loopback; allowed: a loopback "
-                "address (127.0.0.1), or set allow_remote = true (--allow-remote) to listen on the network"
-            )
-        return (
-            f"WARNING: listening on {host}:{port}, beyond loopback (allow_remote): anyone who can reach this "
-            "address can send to the bridge; use MAVLink signing (--signing-key)"
-        )
-    return (
-        f"WARNING: talking to {host}:{port}, beyond loopback: the socket accepts datagrams only from that "
-        "address, which can be forged on the network; use MAVLink signing (--signing-key)"
-    )
-
-
-def pin_udp_client(sock: socket.socket, url: str) -> None:
-    """Bind a ``udpout:`` socket to 127.0.0.1 (vehicle on loopback) and connect it to the vehicle.
-
-    A connected UDP socket receives only datagrams from that address; an
-    unbound one would be bound by the kernel to every interface on first send.
-    """
-    parsed = _host_port(url)
-    if parsed is None or parsed[0] != "udpout":
-        return
-    _, host, port = parsed
-    try:
-        address = socket.gethostbyname(host)
-        sock.bind(("127.0.0.1" if is_loopback(host) else "0.0.0.0", 0))
-        sock.connect((address, port))
-    except OSError as exc:
-        raise LinkError(f"cannot set up {url!r}: {exc.strerror or exc}") from exc
-
+from autopilot.link import MavlinkLink, split_serial
+from autopilot.signing import SignedLink
 
 class ReconnectingLink:
     """A link that reopens its transport after a failed read, with exponential backoff.
@@ -234,11 +157,9 @@ def open_flight_link(
 ) -> Any:
     """The bridge's link to ``url``: transport, reopened on failure, signed when ``signing`` is set.
 
-    ``signing`` is a :class:`hil.signing.SigningConfig` or ``None``. The
+    ``signing`` is a :class:`hil.mavlink.signing.SigningConfig` or ``None``. The
     exposure check (:func:`link_exposure`) is the caller's, before this.
     """
-    from autopilot.link import MavlinkLink, split_serial
-
     def transport() -> MavlinkLink:
         return MavlinkLink(url, source_system=source_system, source_component=source_component)
 
@@ -246,8 +167,6 @@ def open_flight_link(
         transport, reconnect_initial_s=reconnect_initial_s, reconnect_max_s=reconnect_max_s
     )
     if signing is not None:
-        from autopilot.signing import SignedLink
-
         datagrams = split_serial(url) is None and url.startswith(("udpin:", "udpout:", "udp:"))
         link = SignedLink(link, signing, datagrams=datagrams)
     return link
@@ -267,8 +186,6 @@ def open_config_link(config: Any, *, signing: Any = None) -> Any:
 
 def link_report(link: Any) -> dict[str, Any]:
     """Counters of the layers of a link from :func:`open_flight_link`: ``signing`` and ``reconnect``."""
-    from autopilot.signing import SignedLink
-
     report: dict[str, Any] = {}
     if isinstance(link, SignedLink):
         report["signing"] = link.report()

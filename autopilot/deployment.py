@@ -31,7 +31,7 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from autopilot.bridge import Bridge
 from autopilot.config import FlyConfig
-from autopilot.connection import link_exposure
+from autopilot.exposure import link_exposure
 from autopilot.errors import AutopilotError, ConfigError
 from autopilot.link import check_url
 from autopilot.scenario import default_scenario_path, read_scenario_file

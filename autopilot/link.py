@@ -6,7 +6,7 @@ Connection strings are pymavlink's:
 
 * ``udpin:HOST:PORT`` listen for the vehicle (answers go to whoever sent),
 * ``udpout:HOST:PORT`` send to a vehicle listening there (bound to loopback for a
-  loopback vehicle and connected to it: :func:`autopilot.connection.pin_udp_client`);
+  loopback vehicle and connected to it: :func:`autopilot.exposure.pin_udp_client`);
   pymavlink's ``udp:`` is the same as ``udpin:``,
 * ``tcp:HOST:PORT`` connect, ``tcpin:HOST:PORT`` accept,
 * a serial device with a baud rate: ``/dev/ttyUSB0:57600`` (``,57600`` also
@@ -32,6 +32,7 @@ from typing import Any
 
 from autopilot import receive_stamps
 from autopilot.errors import LinkError
+from autopilot.exposure import pin_udp_client
 
 _SOCKET_SCHEMES = ("udpin:", "udpout:", "udp:", "tcp:", "tcpin:")
 _READ_BYTES = 65535
@@ -85,8 +86,6 @@ class MavlinkLink:
         except (OSError, ValueError) as exc:
             raise LinkError(f"cannot open {url!r}: {exc}") from exc
         if serial is None:
-            from autopilot.connection import pin_udp_client
-
             pin_udp_client(self._conn.port, url)
         self._fd = self._conn.fd if getattr(self._conn, "fd", None) is not None else None
         port = getattr(self._conn, "port", None)

@@ -9,7 +9,7 @@ frames the bridge parsed (so replay re-executes the flight without the key),
 and the key is never written to the log (the config attachment holds the key
 file's *path* only).
 
-The wire format and the checks are :mod:`hil.signing` (one implementation for
+The wire format and the checks are :mod:`hil.mavlink.signing` (one implementation for
 the bridge and the simulator). Frames are found in each read by their start
 marker and length; one whose checksum is wrong is skipped a byte at a time
 (``bad_crc``), bytes outside a frame are ``garbage``, an incomplete frame at
@@ -30,8 +30,8 @@ from typing import Any
 from pymavlink.dialects.v20 import common as mavlink
 
 from autopilot.errors import ConfigError
-from hil.errors import SigningKeyError
-from hil.signing import (
+from hil.mavlink.errors import SigningKeyError
+from hil.mavlink.signing import (
     HEADER_LEN_V2,
     MAGIC_V1,
     MAGIC_V2,

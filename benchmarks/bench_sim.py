@@ -28,8 +28,8 @@ import time
 from collections import Counter
 
 from hil import SimConfig, run_simulator_process
-from hil.simulator import Simulator
-from hil.wire import Encoder, FrameParser
+from hil.sim.simulator import Simulator
+from hil.mavlink.frames import Encoder, FrameParser
 
 GOALS_X = {50.0: 80.0, 100.0: 40.0}
 #: The responder polls this long before it blocks (``autopilot fly`` does the same in lockstep).

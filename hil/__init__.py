@@ -1,5 +1,10 @@
-"""The simulated fixed-wing vehicle: the configured aircraft's longitudinal model
-behind a MAVLink 2 UDP socket (see the README, "The simulated vehicle").
+"""The MAVLink wire and the vehicles the bridge flies when no aircraft is present.
+
+Two parts kept apart (docs/architecture.md):
+
+* :mod:`hil.mavlink`: the wire (codec, frames, signing), shared with :mod:`autopilot`;
+* :mod:`hil.sim`: the simulated fixed-wing vehicle, the configured aircraft's
+  longitudinal model behind a MAVLink 2 UDP socket. :mod:`autopilot` never imports it.
 
 Public API::
 
@@ -15,15 +20,15 @@ import importlib
 from typing import Any
 
 #: Public name -> module that defines it. Imported on first use (PEP 562), so
-#: ``import hil.errors`` (the CLI does) does not load the simulator and scipy.
+#: ``import hil.sim.errors`` (the CLI does) does not load the simulator and scipy.
 _EXPORTS = {
-    "DEFAULT_RATES_HZ": "hil.config",
-    "SimConfig": "hil.config",
-    "SimError": "hil.errors",
-    "SimProcess": "hil.process",
-    "Simulator": "hil.simulator",
-    "run_simulator_process": "hil.process",
-    "run_simulator_thread": "hil.process",
+    "DEFAULT_RATES_HZ": "hil.sim.config",
+    "SimConfig": "hil.sim.config",
+    "SimError": "hil.sim.errors",
+    "SimProcess": "hil.sim.process",
+    "Simulator": "hil.sim.simulator",
+    "run_simulator_process": "hil.sim.process",
+    "run_simulator_thread": "hil.sim.process",
 }
 
 __all__ = sorted(_EXPORTS)

@@ -299,7 +299,8 @@ def run(args: argparse.Namespace) -> int:
     import contextlib
 
     from autopilot.bridge import Bridge
-    from autopilot.connection import link_exposure, link_report, open_config_link
+    from autopilot.connection import link_report, open_config_link
+    from autopilot.exposure import link_exposure
     from autopilot.deployment import verify_controller_pin
     from autopilot.link import check_url
     from autopilot.signing import signing_config

@@ -25,7 +25,7 @@ from autopilot.link import MavlinkLink
 from autopilot.runner import TOPIC_IN, _Io
 from autopilot.scenario import parse_scenario_toml
 from autopilot.signing import SignedLink
-from hil.signing import FrameSigner, SigningConfig
+from hil.mavlink.signing import FrameSigner, SigningConfig
 
 WAIT_S = 0.05
 #: A datagram that waited WAIT_S is at least this old (the sleep is not shorter than asked).

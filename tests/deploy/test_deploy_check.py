@@ -13,7 +13,7 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from autopilot.cli import main
 from hil import SimConfig, run_simulator_process
-from hil.signing import SigningConfig
+from hil.mavlink.signing import SigningConfig
 
 KEY = bytes(range(1, 33))
 

@@ -9,7 +9,7 @@ import struct
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
-from hil import codec
+from hil.mavlink import codec
 
 _INT_RANGES = {
     "uint8_t": (0, 2**8 - 1), "int8_t": (-(2**7), 2**7 - 1),

@@ -7,7 +7,7 @@ import dataclasses
 import pytest
 
 from hil import SimConfig, SimError
-from hil.settings import vehicle_settings
+from hil.sim.settings import vehicle_settings
 
 
 @pytest.mark.parametrize(

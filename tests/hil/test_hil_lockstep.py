@@ -10,7 +10,7 @@ from pymavlink import mavutil
 from scipy import signal
 
 from hil import SimConfig, run_simulator_thread
-from hil.settings import vehicle_settings
+from hil.sim.settings import vehicle_settings
 
 mavlink = mavutil.mavlink
 FRAME_END = "HIL_STATE_QUATERNION"

@@ -1,4 +1,4 @@
-"""Real time: the learned send lead (``hil.pacing``) and frames sent at their instant.
+"""Real time: the learned send lead (``hil.sim.pacing``) and frames sent at their instant.
 
 The unit tests feed :class:`SendLead` and :class:`SendTiming` numbers and
 check the rule of the module docstring. The simulator tests run it over real
@@ -23,7 +23,7 @@ import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
 from hil import SimConfig, SimError, Simulator, run_simulator_process
-from hil.pacing import GUARD_S, LATE_S, MIN_LEAD_S, UPDATE_EVERY, WINDOW, SendLead, SendTiming
+from hil.sim.pacing import GUARD_S, LATE_S, MIN_LEAD_S, UPDATE_EVERY, WINDOW, SendLead, SendTiming
 
 QUIET = dict(turbulence="off", sensor_noise=False, actuator_lags=False)
 #: Float rounding between the simulator's instant and the one rebuilt here from time_boot_ms.

@@ -8,8 +8,8 @@ from collections import Counter
 import pytest
 
 from hil import SimConfig, run_simulator_thread
-from hil.errors import SimError
-from hil.wire import Encoder, FrameParser
+from hil.sim.errors import SimError
+from hil.mavlink.frames import Encoder, FrameParser
 
 FRAME_END = "HIL_STATE_QUATERNION"
 

@@ -9,10 +9,10 @@ import pytest
 from scipy import signal
 from scipy.linalg import solve_continuous_lyapunov, solve_discrete_lyapunov
 
-from hil.errors import SimError
-from hil.settings import vehicle_settings
-from hil.turbulence import DrydenTurbulence, dryden_filters
-from hil.vehicle import Vehicle
+from hil.sim.errors import SimError
+from hil.sim.settings import vehicle_settings
+from hil.sim.turbulence import DrydenTurbulence, dryden_filters
+from hil.sim.vehicle import Vehicle
 
 
 def _vehicle(aircraft, **overrides):

@@ -11,7 +11,7 @@ import time
 import pytest
 
 from autopilot.cli import build_parser, main
-from autopilot.connection import link_exposure
+from autopilot.exposure import link_exposure
 from autopilot.errors import ConfigError
 from autopilot.link import MavlinkLink
 from hil import SimConfig, SimError, Simulator

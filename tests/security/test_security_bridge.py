@@ -24,7 +24,7 @@ from autopilot.config import FlyConfig
 from autopilot.connection import link_report, open_flight_link
 from autopilot.runner import fly
 from autopilot.scenario import parse_scenario_toml
-from hil.signing import SigningConfig, timestamp_now
+from hil.mavlink.signing import SigningConfig, timestamp_now
 
 KEY = bytes(range(1, 33))
 WRONG_KEY = bytes(range(201, 233))

@@ -1,4 +1,4 @@
-"""Signing keys and the MAVLink 2 signature rules of ``hil.signing``.
+"""Signing keys and the MAVLink 2 signature rules of ``hil.mavlink.signing``.
 
 The signing side is checked against pymavlink's own signing code (an
 independent implementation of the same specification) in both directions.
@@ -14,8 +14,8 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from autopilot.errors import ConfigError
 from autopilot.signing import SignedLink, signing_config
-from hil.errors import SigningKeyError
-from hil.signing import (
+from hil.mavlink.errors import SigningKeyError
+from hil.mavlink.signing import (
     NEW_STREAM_WINDOW_S,
     TIMESTAMP_UNITS_PER_S,
     FrameSigner,

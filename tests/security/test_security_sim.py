@@ -17,7 +17,7 @@ import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
 from hil import SimConfig, run_simulator_process
-from hil.signing import SigningConfig, timestamp_now
+from hil.mavlink.signing import SigningConfig, timestamp_now
 
 KEY = bytes(range(1, 33))
 WRONG_KEY = bytes(range(201, 233))

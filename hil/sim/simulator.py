@@ -9,7 +9,7 @@ of two clocks:
   ``t0 + k / (physics_rate * speedup)``; the loop sleeps in ``select`` until
   the next telemetry or override-lapse step or the next datagram, catches the
   physics up to the wall clock, then applies what it received at that step.
-  It wakes ``realtime_send_lead_s`` (learned, :mod:`hil.pacing`) before a
+  It wakes ``realtime_send_lead_s`` (learned, :mod:`hil.sim.pacing`) before a
   telemetry step, steps the physics to it and builds the frame, then polls
   the socket until the step's instant and sends: the frame leaves at its
   instant, not after a wake-up and the work. A command that arrives in that
@@ -41,16 +41,16 @@ from typing import Any
 from pymavlink.dialects.v20 import common as mavlink
 
 from design.aircraft_file import Aircraft, read_aircraft_file
-from hil.config import SimConfig
-from hil.errors import SimError
-from hil.inputs import LOCKSTEP_FLAG, ControlInputs
-from hil.pacing import SendLead, SendTiming
-from hil.services import COMPONENT_ID, SYSTEM_ID, Services, parameters
-from hil.settings import vehicle_settings
-from hil.telemetry import Schedule, TelemetryBuilder
-from hil.vehicle import Vehicle
-from hil.signing import FrameSigner, SignatureChecker
-from hil.wire import REJECT_KINDS, Encoder, FrameParser
+from hil.sim.config import SimConfig
+from hil.sim.errors import SimError
+from hil.sim.inputs import LOCKSTEP_FLAG, ControlInputs
+from hil.sim.pacing import SendLead, SendTiming
+from hil.sim.services import COMPONENT_ID, SYSTEM_ID, Services, parameters
+from hil.sim.settings import vehicle_settings
+from hil.sim.telemetry import Schedule, TelemetryBuilder
+from hil.sim.vehicle import Vehicle
+from hil.mavlink.signing import FrameSigner, SignatureChecker
+from hil.mavlink.frames import REJECT_KINDS, Encoder, FrameParser
 
 #: Peers not heard from for this many wall-clock seconds are dropped.
 PEER_EXPIRY_S = 10.0

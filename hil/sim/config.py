@@ -2,7 +2,7 @@
 
 The airframe itself (lags, sensor imperfections, turbulence intensities,
 impulse filters) is in the aircraft file's ``[simulator]`` table
-(:mod:`hil.settings`); this object says which aircraft file, where to listen,
+(:mod:`hil.sim.settings`); this object says which aircraft file, where to listen,
 how fast to run and which imperfections are switched on.
 """
 
@@ -15,9 +15,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from design.aircraft_file import Aircraft, builtin_aircraft_path
-from hil.errors import SimError
-from hil.settings import TURBULENCE_LEVELS
-from hil.signing import SigningConfig
+from hil.sim.errors import SimError
+from hil.sim.settings import TURBULENCE_LEVELS
+from hil.mavlink.signing import SigningConfig
 
 #: Telemetry the simulator sends, with its default rate in Hz (0 = off).
 DEFAULT_RATES_HZ: Mapping[str, float] = {
@@ -98,7 +98,7 @@ class SimConfig:
         Real time: wake at most this many wall-clock seconds before a
         telemetry instant to step the physics and build the frame, then poll
         the socket until the instant and send (default 1 ms; the lead actually
-        used is learned from what the frames needed, :mod:`hil.pacing`; 0
+        used is learned from what the frames needed, :mod:`hil.sim.pacing`; 0
         sends when the wake-up and the work are done, 0.3-0.6 ms late on a
         virtual machine). Costs up to that much CPU per telemetry instant.
     flood_packets_per_s, flood_burst_packets:
@@ -106,7 +106,7 @@ class SimConfig:
         started 280 bytes, one maximal MAVLink 2 frame); beyond it datagrams
         are dropped undecoded and counted as ``flood``.
     signing:
-        MAVLink 2 signing key and link id (:mod:`hil.signing`): every frame
+        MAVLink 2 signing key and link id (:mod:`hil.mavlink.signing`): every frame
         sent is signed, and only frames signed with the key, with growing
         timestamps, are accepted (default ``None``: signing off).
     """
@@ -175,7 +175,7 @@ class SimConfig:
         _check_positive(self.flood_packets_per_s, "flood_packets_per_s")
         _check_int(self.flood_burst_packets, "flood_burst_packets", 1, 10**9)
         if self.signing is not None and not isinstance(self.signing, SigningConfig):
-            raise SimError(f"signing: expected a hil.signing.SigningConfig or None, got {type(self.signing).__name__}")
+            raise SimError(f"signing: expected a hil.mavlink.signing.SigningConfig or None, got {type(self.signing).__name__}")
         ratio = self.physics_rate_hz / self.control_rate_hz
         if abs(ratio - round(ratio)) > 1e-9:
             raise SimError(

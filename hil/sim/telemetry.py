@@ -35,7 +35,7 @@ from collections.abc import Mapping
 from pymavlink.dialects.v20 import common as mavlink
 
 from design.aircraft_file import Signal
-from hil.vehicle import GRAVITY_M_S2, VehicleState
+from hil.sim.vehicle import GRAVITY_M_S2, VehicleState
 
 #: Build order of messages due at the same physics step.
 EMISSION_ORDER = (
@@ -118,7 +118,7 @@ def elevator_norm(signal: Signal, value: float) -> float:
 
 
 class TelemetryBuilder:
-    """Builds each telemetry message from a :class:`~hil.vehicle.VehicleState`."""
+    """Builds each telemetry message from a :class:`~hil.sim.vehicle.VehicleState`."""
 
     def __init__(self, mav: mavlink.MAVLink, *, elevator: Signal) -> None:
         self._mav = mav

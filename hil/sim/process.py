@@ -1,13 +1,13 @@
 """Run the simulator beside the caller: in its own process, or in a thread.
 
 :func:`run_simulator_process` is what tests and the flying demo use: it
-starts ``python -m hil.child`` (its own interpreter, so its pacing does not
+starts ``python -m hil.sim.child`` (its own interpreter, so its pacing does not
 share a GIL with the caller, and no ``if __name__ == "__main__"`` guard is
 needed in the caller), hands it the pickled :class:`SimConfig` on stdin,
 waits until it reports its bound port, yields a :class:`SimProcess` and on
 exit asks the child to stop, then terminates and finally kills it, each step
 bounded. Requests and answers after start-up are JSON lines on the child's
-stdin/stdout (:mod:`hil.child`).
+stdin/stdout (:mod:`hil.sim.child`).
 
 :func:`run_simulator_thread` runs it in a daemon thread of the caller's
 process, for tests where starting an interpreter would cost more than the
@@ -30,9 +30,9 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
-from hil.config import SimConfig
-from hil.errors import SimError
-from hil.simulator import Simulator
+from hil.sim.config import SimConfig
+from hil.sim.errors import SimError
+from hil.sim.simulator import Simulator
 
 _LENGTH = struct.Struct("<I")
 
@@ -132,7 +132,7 @@ def run_simulator_process(config: SimConfig | None = None, *, start_timeout_s: f
     env = dict(os.environ)
     env["PYTHONPATH"] = root + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
     process = subprocess.Popen(
-        [sys.executable, "-m", "hil.child"], stdin=subprocess.PIPE, stdout=subprocess.PIPE, env=env
+        [sys.executable, "-m", "hil.sim.child"], stdin=subprocess.PIPE, stdout=subprocess.PIPE, env=env
     )
     try:
         blob = pickle.dumps(config)

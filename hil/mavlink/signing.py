@@ -56,7 +56,7 @@ from pathlib import Path
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from hil.errors import SigningKeyError
+from hil.mavlink.errors import SigningKeyError
 
 KEY_BYTES = 32
 MAGIC_V1 = 0xFE

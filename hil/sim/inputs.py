@@ -29,7 +29,7 @@ from collections import Counter
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from hil.vehicle import Vehicle
+from hil.sim.vehicle import Vehicle
 
 ELEVATOR_INDEX = 1
 THROTTLE_INDEX = 3

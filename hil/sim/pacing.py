@@ -12,7 +12,7 @@ percentile over the last :data:`WINDOW` frames plus :data:`GUARD_S`, within
 ``[MIN_LEAD_S, maximum]``. A lead too short shows as frames sent late.
 
 :class:`SendTiming` keeps the send lateness (sent minus due) of the last
-:data:`WINDOW` frames for :meth:`hil.simulator.Simulator.stats`.
+:data:`WINDOW` frames for :meth:`hil.sim.simulator.Simulator.stats`.
 """
 
 from __future__ import annotations

@@ -38,13 +38,13 @@ from typing import NamedTuple
 import numpy as np
 
 from design.aircraft_file import Aircraft
-from hil.actuators import Actuator
-from hil.discretize import zoh
-from hil.disturbance import ImpulseDisturbance
-from hil.errors import SimError
-from hil.sensors import Sensor
-from hil.settings import SensorSettings, VehicleSettings
-from hil.turbulence import DrydenTurbulence
+from hil.sim.actuators import Actuator
+from hil.sim.discretize import zoh
+from hil.sim.disturbance import ImpulseDisturbance
+from hil.sim.errors import SimError
+from hil.sim.sensors import Sensor
+from hil.sim.settings import SensorSettings, VehicleSettings
+from hil.sim.turbulence import DrydenTurbulence
 
 EARTH_RADIUS_M = 6_371_000.0
 #: An impulse disturbance that would move an output more than this (model units: 100 % of the trim speed,

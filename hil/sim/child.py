@@ -1,8 +1,8 @@
-"""Entry point of the simulator's own process (``python -m hil.child``), used by
-:func:`hil.process.run_simulator_process`.
+"""Entry point of the simulator's own process (``python -m hil.sim.child``), used by
+:func:`hil.sim.process.run_simulator_process`.
 
 Protocol on the pipes: the parent writes a 4-byte little-endian length and
-the pickled :class:`~hil.config.SimConfig` to stdin; the child answers one
+the pickled :class:`~hil.sim.config.SimConfig` to stdin; the child answers one
 JSON line on stdout, ``{"ready": PORT}`` or ``{"error": "..."}``. After that
 the parent writes JSON lines ``"stats"`` (answered with ``{"stats": {...}}``)
 or ``"stop"``; end of stdin also stops the child.
@@ -18,9 +18,10 @@ import signal
 import struct
 import sys
 
-from hil.config import SimConfig
-from hil.errors import SimError
-from hil.simulator import Simulator
+from hil.sim.config import SimConfig
+from hil.mavlink.errors import MavlinkError
+from hil.sim.errors import SimError
+from hil.sim.simulator import Simulator
 
 
 def _reply(obj: object) -> None:
@@ -39,7 +40,7 @@ def main() -> int:
     try:
         simulator = Simulator(config)
         simulator.open()
-    except SimError as exc:
+    except (SimError, MavlinkError) as exc:
         _reply({"error": str(exc)})
         return 1
     fd = stdin.fileno()

@@ -3,7 +3,7 @@
 Everything here describes the simulated airframe (servo and engine lags,
 sensor imperfections, turbulence intensities, the impulse-disturbance
 filters, the starting point); how the simulator *runs* (rates, seed,
-switches) is :class:`hil.config.SimConfig`. Layout, with the defaults used
+switches) is :class:`hil.sim.config.SimConfig`. Layout, with the defaults used
 when a key is absent::
 
     [simulator]
@@ -35,7 +35,7 @@ Polynomials are written as in the rest of the aircraft file
 or ``{ roots = [...], gain = g }``).
 
 The validated settings are a frozen :class:`VehicleSettings`; every broken
-rule raises :class:`hil.errors.SimError` naming the key, the value and what is
+rule raises :class:`hil.sim.errors.SimError` naming the key, the value and what is
 allowed.
 """
 
@@ -50,7 +50,7 @@ import numpy as np
 
 from design import polynomials
 from design.aircraft_file import Aircraft
-from hil.errors import SimError
+from hil.sim.errors import SimError
 
 #: Turbulence levels understood by ``SimConfig.turbulence``, mildest first.
 TURBULENCE_LEVELS = ("off", "light", "moderate", "severe")

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from hil.settings import SensorSettings
+from hil.sim.settings import SensorSettings
 
 _BLOCK = 1024
 

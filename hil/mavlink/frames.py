@@ -1,7 +1,7 @@
 """MAVLink 2 framing on a datagram socket, with every rejected input counted by kind.
 
 The messages are pymavlink's (``pymavlink.dialects.v20.common``), packed and
-decoded by :mod:`hil.codec` (pymavlink's layouts, compiled; MAVLink 1 frames
+decoded by :mod:`hil.mavlink.codec` (pymavlink's layouts, compiled; MAVLink 1 frames
 by pymavlink itself); this module does the framing so that each way a
 datagram can be wrong is told apart and counted instead of raised:
 
@@ -15,7 +15,7 @@ kind            meaning
 ``bad_frame``   a well-formed frame pymavlink cannot decode (bad incompat flags, ...)
 =============== ====================================================================
 
-With a signing key (:mod:`hil.signing`) each frame whose checksum is right is
+With a signing key (:mod:`hil.mavlink.signing`) each frame whose checksum is right is
 also checked for its signature and counted as ``unsigned``,
 ``bad_signature`` or ``replayed`` when refused; the encoder signs what it packs.
 
@@ -31,8 +31,8 @@ from collections import Counter
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from hil import codec
-from hil.signing import SIGNING_REJECT_KINDS, FrameSigner, SignatureChecker
+from hil.mavlink import codec
+from hil.mavlink.signing import SIGNING_REJECT_KINDS, FrameSigner, SignatureChecker
 
 #: Every kind of rejected input the simulator counts, in report order.
 REJECT_KINDS = (

@@ -7,7 +7,7 @@ standard deviation ``sigma`` (m/s) when stationary::
     H_u(s) = sigma sqrt(2 L_u / V)           / (1 + (L_u/V) s)          longitudinal gust u_g
     H_w(s) = sigma sqrt(L_w / V) (1 + sqrt(3) (L_w/V) s) / (1 + (L_w/V) s)^2   vertical gust w_g
 
-The filters are stepped exactly at the physics rate (:func:`hil.discretize.white_noise_step`),
+The filters are stepped exactly at the physics rate (:func:`hil.sim.discretize.white_noise_step`),
 start calm (zero state) and are held over each physics step as plant inputs.
 They enter the model as ``v_g = u_g / V`` and ``alpha_g = w_g / V``
 (model units: the aerodynamics see ``v - v_g`` and ``alpha - alpha_g``).
@@ -19,14 +19,14 @@ import math
 
 import numpy as np
 
-from hil.discretize import white_noise_step
+from hil.sim.discretize import white_noise_step
 
 class DrydenTurbulence:
     """The shaping filters stepped exactly, and their seeded white-noise source.
 
     ``x[k+1] = ad x[k] + noise_gain xi[k]``, ``xi[k]`` standard normal (3),
     gusts ``[u_g, w_g] = c x`` in m/s. The vehicle folds these matrices into
-    its own step (:mod:`hil.vehicle`).
+    its own step (:mod:`hil.sim.vehicle`).
     """
 
     __slots__ = ("ad", "noise_gain", "c", "_rng", "sigma_m_s")

@@ -4,13 +4,11 @@ Hierarchy::
 
     RuntimeError
     └── SimError            the simulator cannot start or run as configured
-        └── SigningKeyError a MAVLink signing key file or passphrase is unusable
+
+A signing key the simulator is given that cannot be used raises
+:class:`hil.mavlink.errors.SigningKeyError`, the wire's own error.
 """
 
 
 class SimError(RuntimeError):
     """The simulator cannot start or run as configured."""
-
-
-class SigningKeyError(SimError):
-    """A MAVLink signing key file or passphrase is unusable (:mod:`hil.signing`)."""

@@ -9,7 +9,7 @@
   impulse disturbance (param1 airspeed ``e0``, param2 pitch ``e0``, model
   units·s); anything else is ``MAV_RESULT_UNSUPPORTED``.
 * ``REQUEST_DATA_STREAM``: stream groups as ArduPilot's (see
-  :data:`hil.telemetry.DATA_STREAMS`), ``start_stop`` 0 stops.
+  :data:`hil.sim.telemetry.DATA_STREAMS`), ``start_stop`` 0 stops.
 * ``PARAM_REQUEST_LIST`` / ``PARAM_REQUEST_READ``: the simulator's own
   read-only parameters (:func:`parameters`); ``PARAM_SET`` is answered with
   the unchanged value.
@@ -27,9 +27,9 @@ from dataclasses import dataclass
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from hil.config import SimConfig
-from hil.settings import TURBULENCE_LEVELS, VehicleSettings
-from hil.telemetry import DATA_STREAMS, MESSAGE_IDS, Schedule
+from hil.sim.config import SimConfig
+from hil.sim.settings import TURBULENCE_LEVELS, VehicleSettings
+from hil.sim.telemetry import DATA_STREAMS, MESSAGE_IDS, Schedule
 
 IMPULSE_COMMAND = mavlink.MAV_CMD_USER_1
 SYSTEM_ID = 1

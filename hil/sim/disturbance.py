@@ -16,14 +16,14 @@ import numpy as np
 from scipy.linalg import block_diag, expm
 from scipy.signal import tf2ss
 
-from hil.settings import ImpulseFilter
+from hil.sim.settings import ImpulseFilter
 
 
 class ImpulseDisturbance:
     """Block-diagonal realisation of every channel's filter (model units).
 
     ``x[k+1] = phi x[k]`` between impulses, ``x += b e0`` at one, ``w = c x``.
-    The vehicle folds these matrices into its own step (:mod:`hil.vehicle`).
+    The vehicle folds these matrices into its own step (:mod:`hil.sim.vehicle`).
     """
 
     __slots__ = ("phi", "b", "c", "channels")
