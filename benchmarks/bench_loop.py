@@ -80,7 +80,7 @@ from autopilot.scheduler import split_cpus_for_simulator  # noqa: E402
 from design.aircraft_file import builtin_aircraft_path, read_aircraft_file  # noqa: E402
 from design.controller_file import controller_document, parse_controller_document  # noqa: E402
 from design.pipeline import design_controller  # noqa: E402
-from hil import SimConfig, run_simulator_process  # noqa: E402
+from hil.sim import SimConfig, run_simulator_process  # noqa: E402
 
 RATES_HZ = (50.0, 100.0, 400.0)
 HOLD = "name = 'hold'\nduration_s = 3600.0\n"

@@ -2,7 +2,7 @@
 
 Run: ``PYTHONPATH=. python benchmarks/bench_sim.py [--frames N] [--repeat R]``
 
-* **over UDP**: the simulator in its own process (``hil.run_simulator_process``,
+* **over UDP**: the simulator in its own process (``hil.sim.run_simulator_process``,
   lockstep, default imperfections on), a minimal responder in this process on
   a plain socket with pymavlink's codec that answers the frame-closing
   HIL_STATE_QUATERNION with one HIL_ACTUATOR_CONTROLS (lockstep flag). It
@@ -27,7 +27,7 @@ import statistics
 import time
 from collections import Counter
 
-from hil import SimConfig, run_simulator_process
+from hil.sim import SimConfig, run_simulator_process
 from hil.sim.simulator import Simulator
 from hil.mavlink.frames import Encoder, FrameParser
 

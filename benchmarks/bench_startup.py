@@ -138,7 +138,7 @@ def main() -> int:
     runs, memory_s = (3, 8.0) if args.quick else (5, 20.0)
 
     from autopilot.cli import main as autopilot_main
-    from hil import SimConfig, run_simulator_process
+    from hil.sim import SimConfig, run_simulator_process
 
     with tempfile.TemporaryDirectory(prefix="bench-startup-") as tmp:
         workdir = Path(tmp)

@@ -187,7 +187,7 @@ def _place_simulator(pid: int, config: Any) -> tuple[int, tuple[int, ...]] | Non
 def _sim_config(config: Any, aircraft_path: str) -> Any:
     import math
 
-    from hil import SimConfig
+    from hil.sim import SimConfig
 
     physics = math.ceil(500.0 / config.rate_hz) * config.rate_hz
     return SimConfig(
@@ -331,7 +331,7 @@ def run(args: argparse.Namespace) -> int:
         sim = None
         placement = None
         if builtin:
-            from hil import run_simulator_process
+            from hil.sim import run_simulator_process
 
             from dataclasses import replace
 

@@ -84,7 +84,7 @@ def _status_line(stats: dict, *, lockstep: bool) -> str:
 
 def run(args: argparse.Namespace) -> int:
     from autopilot.signing import signing_config
-    from hil import SimConfig, Simulator
+    from hil.sim import SimConfig, Simulator
 
     host, port = args.listen
     signing, warning = signing_config(

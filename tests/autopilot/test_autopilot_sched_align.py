@@ -90,7 +90,7 @@ def test_the_key_is_in_the_config_file():
 
 @pytest.mark.parametrize(("align", "on_telemetry"), [(True, True), (True, False), (False, True)])
 def test_a_real_time_flight_aligns_its_grid_when_asked(paper, list_recorder, align, on_telemetry):
-    from hil import SimConfig, run_simulator_process
+    from hil.sim import SimConfig, run_simulator_process
 
     scenario = parse_scenario_toml("name = 'hold'\nduration_s = 2.5\n", source="hold")
     config = FlyConfig(

@@ -121,7 +121,7 @@ def test_the_default_flight_takes_fifo_when_permitted_or_says_why_not(
 
 
 def test_a_lockstep_flight_takes_no_real_time_settings(paper, list_recorder) -> None:
-    from hil import SimConfig, run_simulator_process
+    from hil.sim import SimConfig, run_simulator_process
 
     rates = {"ATTITUDE": 50.0, "VFR_HUD": 50.0, "HIL_STATE_QUATERNION": 50.0}
     sim_config = SimConfig(lockstep=True, turbulence="off", sensor_noise=False, control_rate_hz=50.0, rates_hz=rates)

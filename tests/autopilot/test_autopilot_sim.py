@@ -12,7 +12,7 @@ from autopilot.recording import NullRecorder
 from autopilot.runner import fly
 from autopilot.scenario import parse_scenario_toml
 from autopilot.summary import predicted
-from hil import SimConfig, run_simulator_process
+from hil.sim import SimConfig, run_simulator_process
 
 STEPS = """
 name = "steps"

@@ -12,7 +12,7 @@ import os
 from pymavlink.dialects.v20 import common as mavlink
 
 from autopilot.cli import main
-from hil import SimConfig, run_simulator_process
+from hil.sim import SimConfig, run_simulator_process
 from hil.mavlink.signing import SigningConfig
 
 KEY = bytes(range(1, 33))

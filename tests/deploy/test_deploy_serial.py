@@ -25,7 +25,7 @@ from autopilot.link import check_url, split_serial
 from autopilot.recording import NullRecorder
 from autopilot.runner import fly
 from autopilot.scenario import parse_scenario_toml
-from hil import SimConfig, run_simulator_process
+from hil.sim import SimConfig, run_simulator_process
 
 pytest.importorskip("serial", reason="serial links need pyserial (the 'serial' extra)")
 

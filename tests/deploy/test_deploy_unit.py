@@ -26,7 +26,7 @@ from pathlib import Path
 import pytest
 
 from autopilot.config import config_from_mapping
-from hil import SimConfig, run_simulator_process
+from hil.sim import SimConfig, run_simulator_process
 from hil.mavlink.signing import SigningConfig
 from logs.reader import open_run
 from unit_file import unit_entries

@@ -19,7 +19,7 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from autopilot.bridge import Bridge
 from autopilot.config import FlyConfig
-from hil import SimConfig, run_simulator_process
+from hil.sim import SimConfig, run_simulator_process
 from hostile_frames import MALFORMED_KINDS, build_corpus
 from link_proxy import LinkProxy
 from flight_support import ThreadFlight, check_commands, decode_all

@@ -21,7 +21,7 @@ from contextlib import ExitStack
 
 from autopilot.config import FlyConfig
 from flight_support import ListRecorder, ThreadFlight, check_commands, decode_all, reengage_jumps, stale_engaged_ticks
-from hil import SimConfig, run_simulator_process
+from hil.sim import SimConfig, run_simulator_process
 from link_proxy import CLEAN, Impairment, LinkProxy
 
 BUMPLESS_TOL = 1e-9

@@ -25,7 +25,7 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from autopilot import cli
 from flight_support import STEADY_SCENARIO
-from hil import SimConfig, run_simulator_process
+from hil.sim import SimConfig, run_simulator_process
 from logs.reader import open_run
 
 ROOT = Path(__file__).resolve().parents[2]

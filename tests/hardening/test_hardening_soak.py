@@ -31,7 +31,7 @@ import numpy as np
 import pytest
 
 from autopilot import cli
-from hil import SimConfig, run_simulator_process
+from hil.sim import SimConfig, run_simulator_process
 from logs.reader import open_run
 
 ROOT = Path(__file__).resolve().parents[2]

@@ -6,7 +6,7 @@ import dataclasses
 
 import pytest
 
-from hil import SimConfig, SimError
+from hil.sim import SimConfig, SimError
 from hil.sim.settings import vehicle_settings
 
 

@@ -9,7 +9,7 @@ import pytest
 from pymavlink import mavutil
 from scipy import signal
 
-from hil import SimConfig, run_simulator_thread
+from hil.sim import SimConfig, run_simulator_thread
 from hil.sim.settings import vehicle_settings
 
 mavlink = mavutil.mavlink

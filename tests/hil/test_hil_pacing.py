@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
-from hil import SimConfig, SimError, Simulator, run_simulator_process
+from hil.sim import SimConfig, SimError, Simulator, run_simulator_process
 from hil.sim.pacing import GUARD_S, LATE_S, MIN_LEAD_S, UPDATE_EVERY, WINDOW, SendLead, SendTiming
 
 QUIET = dict(turbulence="off", sensor_noise=False, actuator_lags=False)

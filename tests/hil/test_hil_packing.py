@@ -7,7 +7,7 @@ from collections import Counter
 
 import pytest
 
-from hil import SimConfig, run_simulator_thread
+from hil.sim import SimConfig, run_simulator_thread
 from hil.sim.errors import SimError
 from hil.mavlink.frames import Encoder, FrameParser
 

@@ -11,7 +11,7 @@ import time
 
 import pytest
 
-from hil import SimConfig, SimError, run_simulator_process
+from hil.sim import SimConfig, SimError, run_simulator_process
 
 
 def test_process_binds_a_free_loopback_port_and_frees_it_on_exit(make_client):

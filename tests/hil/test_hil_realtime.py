@@ -15,7 +15,7 @@ import pytest
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mavlink2
 
-from hil import DEFAULT_RATES_HZ, SimConfig, run_simulator_process
+from hil.sim import DEFAULT_RATES_HZ, SimConfig, run_simulator_process
 
 mavlink = mavutil.mavlink
 QUIET = dict(turbulence="off", sensor_noise=False, actuator_lags=False)

@@ -14,7 +14,7 @@ from autopilot.cli import build_parser, main
 from autopilot.exposure import link_exposure
 from autopilot.errors import ConfigError
 from autopilot.link import MavlinkLink
-from hil import SimConfig, SimError, Simulator
+from hil.sim import SimConfig, SimError, Simulator
 
 
 @pytest.mark.parametrize(

@@ -24,7 +24,7 @@ from autopilot.bridge import Bridge
 from autopilot.cli import main
 from autopilot.config import FlyConfig
 from autopilot.scenario import parse_scenario_toml
-from hil import SimConfig, run_simulator_thread
+from hil.sim import SimConfig, run_simulator_thread
 
 _OPENED: list[str] = []
 _WATCHING = [False]

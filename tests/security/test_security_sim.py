@@ -16,7 +16,7 @@ from collections.abc import Callable, Iterator
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
-from hil import SimConfig, run_simulator_process
+from hil.sim import SimConfig, run_simulator_process
 from hil.mavlink.signing import SigningConfig, timestamp_now
 
 KEY = bytes(range(1, 33))
