@@ -28,11 +28,7 @@ from typing import Any
 
 from pymavlink.dialects.v20 import common as mavlink
 
-MAGIC_V2 = 0xFD
-HEADER_LEN_V2 = 10
-CRC_LEN = 2
-SIGNATURE_LEN = 13
-IFLAG_SIGNED = 0x01
+from hil.mavlink.constants import CRC_LEN, HEADER_LEN_V2, IFLAG_SIGNED, MAGIC_V2, SIGNATURE_LEN
 
 _HEADER_V2 = struct.Struct("<BBBBBBBHB")
 _CRC = struct.Struct("<H")

@@ -32,6 +32,7 @@ from collections import Counter
 from pymavlink.dialects.v20 import common as mavlink
 
 from hil.mavlink import codec
+from hil.mavlink.constants import CRC_LEN, HEADER_LEN_V1, HEADER_LEN_V2, IFLAG_SIGNED, MAGIC_V1, MAGIC_V2, SIGNATURE_LEN
 from hil.mavlink.signing import SIGNING_REJECT_KINDS, FrameSigner, SignatureChecker
 
 #: Every kind of rejected input the simulator counts, in report order.
@@ -48,13 +49,6 @@ REJECT_KINDS = (
     *SIGNING_REJECT_KINDS,
 )
 
-MAGIC_V1 = 0xFE
-MAGIC_V2 = 0xFD
-HEADER_LEN_V1 = 6
-HEADER_LEN_V2 = 10
-CRC_LEN = 2
-SIGNATURE_LEN = 13
-IFLAG_SIGNED = 0x01
 
 
 class FrameParser:

@@ -56,16 +56,11 @@ from pathlib import Path
 
 from pymavlink.dialects.v20 import common as mavlink
 
+from hil.mavlink.constants import CRC_LEN, HEADER_LEN_V2, IFLAG_SIGNED, MAGIC_V1, MAGIC_V2, SIGNATURE_LEN
 from hil.mavlink.errors import SigningKeyError
 
 KEY_BYTES = 32
-MAGIC_V1 = 0xFE
-MAGIC_V2 = 0xFD
-HEADER_LEN_V2 = 10
-CRC_LEN = 2
-SIGNATURE_LEN = 13
 SIGNATURE_HASH_LEN = 6
-IFLAG_SIGNED = 0x01
 #: 2015-01-01 00:00:00 UTC, the origin of signing timestamps, in Unix seconds.
 SIGNING_EPOCH_UNIX_S = 1_420_070_400
 #: Signing timestamp units per second (one unit is 10 µs).
