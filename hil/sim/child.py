@@ -18,8 +18,8 @@ import signal
 import struct
 import sys
 
-from hil.sim.config import SimConfig
 from hil.mavlink.errors import MavlinkError
+from hil.sim.config import SimConfig
 from hil.sim.errors import SimError
 from hil.sim.simulator import Simulator
 

@@ -15,9 +15,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from design.aircraft_file import Aircraft, builtin_aircraft_path
+from hil.mavlink.signing import SigningConfig
 from hil.sim.errors import SimError
 from hil.sim.settings import TURBULENCE_LEVELS
-from hil.mavlink.signing import SigningConfig
 
 #: Telemetry the simulator sends, with its default rate in Hz (0 = off).
 DEFAULT_RATES_HZ: Mapping[str, float] = {

@@ -2,7 +2,7 @@
 
 :class:`Simulator` binds one UDP socket (loopback unless the configuration
 explicitly allows otherwise), answers whoever sends it valid MAVLink (a
-*peer*; peers silent for :data:`PEER_EXPIRY_S` are forgotten) and runs in one
+*peer*, :mod:`hil.sim.port`) and runs in one
 of two clocks:
 
 * **Real time**: physics steps are due at absolute monotonic deadlines
@@ -32,7 +32,6 @@ from __future__ import annotations
 
 import math
 import select
-import socket
 import time
 from collections import Counter
 from collections.abc import Callable
@@ -41,37 +40,47 @@ from typing import Any
 from pymavlink.dialects.v20 import common as mavlink
 
 from design.aircraft_file import Aircraft, read_aircraft_file
+from hil.mavlink.frames import REJECT_KINDS, Encoder, FrameParser
+from hil.mavlink.signing import FrameSigner, SignatureChecker
 from hil.sim.config import SimConfig
 from hil.sim.errors import SimError
 from hil.sim.inputs import LOCKSTEP_FLAG, ControlInputs
 from hil.sim.pacing import SendLead, SendTiming
+from hil.sim.port import UdpPort
 from hil.sim.services import COMPONENT_ID, SYSTEM_ID, Services, parameters
 from hil.sim.settings import vehicle_settings
 from hil.sim.telemetry import Schedule, TelemetryBuilder
 from hil.sim.vehicle import Vehicle
-from hil.mavlink.signing import FrameSigner, SignatureChecker
-from hil.mavlink.frames import REJECT_KINDS, Encoder, FrameParser
 
-#: Peers not heard from for this many wall-clock seconds are dropped.
-PEER_EXPIRY_S = 10.0
-#: At most this many peers get telemetry.
-MAX_PEERS = 16
 #: Real time: a lag behind the wall clock longer than this is not caught up.
 MAX_CATCH_UP_S = 0.25
-#: Datagrams read per pass before the physics gets its turn again.
-MAX_DATAGRAMS_PER_PASS = 512
 #: Minimum simulated seconds between two STATUSTEXT reports of rejected input.
 REJECT_REPORT_INTERVAL_S = 1.0
 #: Longest run of physics steps done as one lifted matrix product.
 MAX_CHUNK_STEPS = 50
-#: Flood accounting unit: the longest MAVLink 2 frame (signed, 255-byte payload).
-FRAME_BUDGET_BYTES = 280
-RECEIVE_BUFFER_BYTES = 1 << 20
-MAX_DATAGRAM_BYTES = 65535
 
 Stop = Callable[[], bool]
 #: Requests that change the vehicle (commands, stream rates, parameters): only from the controller's system id.
 _COMMANDING = ("COMMAND_LONG", "COMMAND_INT", "REQUEST_DATA_STREAM", "PARAM_SET")
+
+
+def _load_aircraft(config: SimConfig) -> Aircraft:
+    """The configured aircraft, read from its file when given as a path."""
+    if isinstance(config.aircraft, Aircraft):
+        return config.aircraft
+    try:
+        return read_aircraft_file(config.aircraft)
+    except ValueError as exc:  # design.errors.AircraftFileError
+        raise SimError(f"cannot load the aircraft: {exc}") from exc
+
+
+def _wire(config: SimConfig, rejected: Counter[str]) -> tuple[SignatureChecker | None, FrameParser, Encoder]:
+    """The vehicle's end of the wire: the signature check (when signing), the frame parser, the encoder."""
+    signing = config.signing
+    checker = None if signing is None else SignatureChecker(signing)
+    signer = None if checker is None else FrameSigner(signing, floor=lambda: checker.highest_timestamp)
+    encoder = Encoder(system_id=SYSTEM_ID, component_id=COMPONENT_ID, signer=signer)
+    return checker, FrameParser(rejected, checker), encoder
 
 
 class Simulator:
@@ -85,13 +94,7 @@ class Simulator:
     def __init__(self, config: SimConfig, *, clock: Callable[[], float] = time.monotonic) -> None:
         self.config = config
         self._clock = clock
-        aircraft = config.aircraft
-        if not isinstance(aircraft, Aircraft):
-            try:
-                aircraft = read_aircraft_file(aircraft)
-            except ValueError as exc:  # design.errors.AircraftFileError
-                raise SimError(f"cannot load the aircraft: {exc}") from exc
-        self.aircraft = aircraft
+        self.aircraft = aircraft = _load_aircraft(config)
         self.settings = vehicle_settings(aircraft)
         self.vehicle = Vehicle(
             aircraft,
@@ -105,12 +108,7 @@ class Simulator:
         )
         self._step_us = 1e6 / config.physics_rate_hz
         self.rejected: Counter[str] = Counter({kind: 0 for kind in REJECT_KINDS})
-        signing = config.signing
-        self._checker = None if signing is None else SignatureChecker(signing)
-        self._parser = FrameParser(self.rejected, self._checker)
-        checker = self._checker
-        signer = None if checker is None else FrameSigner(signing, floor=lambda: checker.highest_timestamp)
-        self._encoder = Encoder(system_id=SYSTEM_ID, component_id=COMPONENT_ID, signer=signer)
+        self._checker, self._parser, self._encoder = _wire(config, self.rejected)
         self._schedule = Schedule(config.telemetry_rates_hz(), physics_rate_hz=config.physics_rate_hz)
         self._builder = TelemetryBuilder(self._encoder.mav, elevator=aircraft.input("elevator"))
         self._inputs = ControlInputs(
@@ -127,19 +125,23 @@ class Simulator:
             lockstep=config.lockstep,
             apply_impulse=self._impulse,
         )
-        self._sock: socket.socket | None = None
-        self._peers: dict[tuple[str, int], float] = {}
-        self._last_expiry = clock()
         self._notices: list[tuple[int, str]] = []
         self._reported: dict[str, int] = dict.fromkeys(REJECT_KINDS, 0)
         self._last_report_us = -(10**12)
-        self._tokens = float(config.flood_burst_packets)
-        self._tokens_at = clock()
         self.counters: Counter[str] = Counter(
             datagrams_in=0, messages_in=0, messages_out=0, datagrams_out=0, send_errors=0,
             lockstep_frames=0, lockstep_timeouts=0, realtime_slips=0, impulses=0,
         )
         self._load_permille = 0
+        self._port = UdpPort(
+            config.listen_host,
+            config.listen_port,
+            flood_packets_per_s=config.flood_packets_per_s,
+            flood_burst_packets=config.flood_burst_packets,
+            counters=self.counters,
+            rejected=self.rejected,
+            clock=clock,
+        )
         lead_s = config.realtime_send_lead_s
         self._send_lead = SendLead(lead_s) if lead_s > 0.0 and not config.lockstep else None
         self._send_timing = SendTiming()
@@ -157,40 +159,21 @@ class Simulator:
 
     def open(self) -> None:
         """Bind the UDP socket (``config.listen_host:listen_port``; port 0 = any free one)."""
-        if self._sock is not None:
-            return
-        sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        try:
-            sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, RECEIVE_BUFFER_BYTES)
-            sock.bind((self.config.listen_host, self.config.listen_port))
-        except OSError as exc:
-            sock.close()
-            raise SimError(
-                f"cannot bind udp:{self.config.listen_host}:{self.config.listen_port}: {exc.strerror}"
-            ) from exc
-        sock.setblocking(False)
-        self._sock = sock
+        self._port.open()
 
     def close(self) -> None:
         """Close the socket (idempotent)."""
-        if self._sock is not None:
-            self._sock.close()
-            self._sock = None
+        self._port.close()
 
     @property
     def port(self) -> int:
         """The bound UDP port."""
-        return int(self._socket().getsockname()[1])
+        return self._port.port
 
     @property
     def connect_url(self) -> str:
         """pymavlink connection string a client uses to reach the simulator."""
         return f"udpout:{self.config.listen_host}:{self.port}"
-
-    def _socket(self) -> socket.socket:
-        if self._sock is None:
-            raise SimError("the simulator is not open (use it as a context manager or call open())")
-        return self._sock
 
     # -- running --------------------------------------------------------------------------
 
@@ -205,7 +188,7 @@ class Simulator:
 
         ``housekeeping`` is called at about that interval of wall time.
         """
-        self._socket()
+        self._port.bound()
         if self.config.lockstep:
             self._run_lockstep(stop, housekeeping, housekeeping_interval_s)
         else:
@@ -262,7 +245,7 @@ class Simulator:
                 wait = min(wait, wake_at - clock())
             timed_out = True
             if wait > 0.0:
-                readable, _, _ = select.select([self._sock], [], [], wait)
+                readable, _, _ = select.select([self._port.sock], [], [], wait)
                 timed_out = not readable
 
     def _instant(self, step: int) -> float:
@@ -279,8 +262,8 @@ class Simulator:
     def _run_lockstep(self, stop: Stop, housekeeping: Callable[[], None] | None, interval_s: float) -> None:
         clock = self._clock
         next_housekeeping = clock()
-        while not self._peers and not stop():
-            select.select([self._sock], [], [], interval_s)
+        while not self._port.peers and not stop():
+            select.select([self._port.sock], [], [], interval_s)
             self._receive(lockstep=True)
             if housekeeping is not None and clock() >= next_housekeeping:
                 housekeeping()
@@ -299,7 +282,7 @@ class Simulator:
                 if now >= deadline:
                     self._lockstep_timeout()
                     deadline = clock() + self.config.lockstep_timeout_s
-                readable, _, _ = select.select([self._sock], [], [], min(interval_s, max(deadline - now, 0.0)))
+                readable, _, _ = select.select([self._port.sock], [], [], min(interval_s, max(deadline - now, 0.0)))
                 if readable:
                     answered = self._receive(lockstep=True)
             if not answered:
@@ -434,57 +417,22 @@ class Simulator:
     # -- the wire -------------------------------------------------------------------------
 
     def _send(self, messages: list[mavlink.MAVLink_message]) -> None:
-        if not messages or not self._peers:
+        if not messages or not self._port.peers:
             return
-        sock = self._sock
         packets = [self._encoder.pack(m) for m in messages]
         self.counters["messages_out"] += len(packets)
         if self.config.packs_frames:
             packets = [b"".join(packets)]
-        for address in list(self._peers):
-            for packet in packets:
-                try:
-                    sock.sendto(packet, address)
-                    self.counters["datagrams_out"] += 1
-                except OSError:
-                    self.counters["send_errors"] += 1
-
-    def _flood_allows(self, now: float, size: int) -> bool:
-        """Token bucket; a datagram costs one token per started :data:`FRAME_BUDGET_BYTES`."""
-        config = self.config
-        self._tokens = min(
-            float(config.flood_burst_packets), self._tokens + (now - self._tokens_at) * config.flood_packets_per_s
-        )
-        self._tokens_at = now
-        cost = max(1, -(-size // FRAME_BUDGET_BYTES))
-        if self._tokens < cost:
-            self.rejected["flood"] += 1
-            return False
-        self._tokens -= cost
-        return True
+        self._port.send_to_peers(packets)
 
     def _receive(self, *, lockstep: bool) -> bool:
         """Drain the socket; True when a lockstep answer was accepted (draining stops there)."""
-        sock = self._sock
         now = self._clock()
-        if now - self._last_expiry >= 1.0:
-            self._expire_peers(now)
-            self._last_expiry = now
-        for _ in range(MAX_DATAGRAMS_PER_PASS):
-            try:
-                data, address = sock.recvfrom(MAX_DATAGRAM_BYTES)
-            except (BlockingIOError, InterruptedError):
-                break
-            except OSError:
-                self.counters["send_errors"] += 1
-                break
-            self.counters["datagrams_in"] += 1
-            if not self._flood_allows(now, len(data)):
-                continue
+        for data, address in self._port.datagrams(now):
             messages = self._parser.parse(data)
             if not messages:
                 continue
-            self._touch_peer(address, now)
+            self._port.touch_peer(address, now)
             answered = False
             for msg in messages:
                 self.counters["messages_in"] += 1
@@ -492,15 +440,6 @@ class Simulator:
             if lockstep and answered:
                 return True
         return False
-
-    def _touch_peer(self, address: tuple[str, int], now: float) -> None:
-        if address in self._peers or len(self._peers) < MAX_PEERS:
-            self._peers[address] = now
-
-    def _expire_peers(self, now: float) -> None:
-        for address, seen in list(self._peers.items()):
-            if now - seen > PEER_EXPIRY_S:
-                del self._peers[address]
 
     def _handle(self, msg: mavlink.MAVLink_message) -> bool:
         """Act on one message; True when it is a lockstep answer."""
@@ -547,7 +486,7 @@ class Simulator:
             "last_command_time_us": self._inputs.last_command_time_us,
             "rejected": {k: int(self.rejected[k]) for k in REJECT_KINDS},
             "rejected_total": int(sum(self.rejected.values())),
-            "peers": len(self._peers),
+            "peers": len(self._port.peers),
             "telemetry_rates_hz": {name: self._schedule.rate_hz(name) for name in self.config.telemetry_rates_hz()},
             "signing": None if self._checker is None else self._checker.report(),
             "realtime_sends": None if self.config.lockstep else self._send_timing.report(self._send_lead),

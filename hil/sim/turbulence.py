@@ -21,6 +21,7 @@ import numpy as np
 
 from hil.sim.discretize import white_noise_step
 
+
 class DrydenTurbulence:
     """The shaping filters stepped exactly, and their seeded white-noise source.
 

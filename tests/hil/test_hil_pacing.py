@@ -285,8 +285,8 @@ def _fly_in_process(
                 if during_hold is not None and ahead:
                     during_hold(sim, run, peer)
 
-            proxy = _RecordingSocket(sim._sock, before_recv)
-            sim._sock = proxy
+            proxy = _RecordingSocket(sim._port.sock, before_recv)
+            sim._port.sock = proxy
             mav = mavlink.MAVLink(None, srcSystem=BRIDGE_SYSID, srcComponent=BRIDGE_COMPID)
             peer.sendto(mav.heartbeat_encode(18, 8, 0, 0, 0).pack(mav), ("127.0.0.1", sim.port))
 
@@ -296,7 +296,7 @@ def _fly_in_process(
                 return time.monotonic() - run.loop_start >= seconds
 
             sim.run(stop)
-            sim._sock = proxy._sock
+            sim._port.sock = proxy._sock
             run.sent = proxy.sent
             run.stats = sim.stats()
     finally:
@@ -359,7 +359,7 @@ def test_frames_sent_while_catching_up_after_a_stall_are_counted_late():
     peer.bind(("127.0.0.1", 0))
     try:
         with Simulator(SimConfig(turbulence="off", sensor_noise=False, actuator_lags=False)) as sim:
-            real = sim._sock
+            real = sim._port.sock
             attitude: set[int] = set()
             parser = mavlink.MAVLink(None)
 
@@ -373,7 +373,7 @@ def test_frames_sent_while_catching_up_after_a_stall_are_counted_late():
                 def __getattr__(self, name):
                     return getattr(real, name)
 
-            sim._sock = _Counting()
+            sim._port.sock = _Counting()
             mav = mavlink.MAVLink(None, srcSystem=255, srcComponent=191)
             peer.sendto(mav.heartbeat_encode(18, 8, 0, 0, 0).pack(mav), ("127.0.0.1", sim.port))
             start = time.monotonic()
@@ -385,7 +385,7 @@ def test_frames_sent_while_catching_up_after_a_stall_are_counted_late():
                     time.sleep(0.1)
 
             sim.run(lambda: time.monotonic() - start > 1.0, housekeeping=housekeeping)
-            sim._sock = real
+            sim._port.sock = real
             sends = sim.stats()["realtime_sends"]
     finally:
         peer.close()

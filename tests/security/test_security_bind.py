@@ -70,7 +70,7 @@ def test_udpout_link_binds_loopback_and_hears_only_its_vehicle() -> None:
 
 def test_simulator_binds_loopback_unless_allowed() -> None:
     with Simulator(SimConfig()) as sim:
-        assert sim._socket().getsockname()[0] == "127.0.0.1"
+        assert sim._port.bound().getsockname()[0] == "127.0.0.1"
     with pytest.raises(SimError, match="allow_remote"):
         SimConfig(listen_host="0.0.0.0")
     assert build_parser().parse_args(["sim"]).listen[0] == "127.0.0.1"
