@@ -58,6 +58,23 @@ _NO_SENSOR = SensorSettings(noise_std=0.0, bias=0.0, delay_s=0.0)
 #: Step counts up to this get a contiguous copy of their block of the lifted matrix.
 _CACHED_COUNTS = 16
 
+def _turbulence(
+    settings: VehicleSettings, level: str, airspeed_m_s: float, dt_s: float, seed: np.random.SeedSequence
+) -> DrydenTurbulence | None:
+    """The Dryden gusts at the named level, or ``None`` when that level is calm."""
+    sigma = settings.turbulence_sigma_m_s(level)
+    if sigma <= 0.0:
+        return None
+    return DrydenTurbulence(
+        sigma_m_s=sigma,
+        airspeed_m_s=airspeed_m_s,
+        length_scale_u_m=settings.length_scale_u_m,
+        length_scale_w_m=settings.length_scale_w_m,
+        dt_s=dt_s,
+        rng=np.random.default_rng(seed),
+    )
+
+
 class VehicleState(NamedTuple):
     """Everything telemetry needs at one physics instant (engineering units).
 
@@ -123,19 +140,7 @@ class Vehicle:
         self._ias, self._ipitch = out_names.index("airspeed"), out_names.index("pitch")
         self.v0_m_s = self._airspeed.per_model_unit
         seeds = np.random.SeedSequence(seed).spawn(1 + len(out_names))
-        sigma = settings.turbulence_sigma_m_s(turbulence)
-        self._turbulence = (
-            DrydenTurbulence(
-                sigma_m_s=sigma,
-                airspeed_m_s=self._airspeed.trim,
-                length_scale_u_m=settings.length_scale_u_m,
-                length_scale_w_m=settings.length_scale_w_m,
-                dt_s=self.dt_s,
-                rng=np.random.default_rng(seeds[0]),
-            )
-            if sigma > 0.0
-            else None
-        )
+        self._turbulence = _turbulence(settings, turbulence, self._airspeed.trim, self.dt_s, seeds[0])
         self.disturbance = ImpulseDisturbance(settings.impulse_filters, out_names, dt_s=self.dt_s)
         self._build_step(aircraft, chunk_steps)
         self._sensors = [
