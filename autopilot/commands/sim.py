@@ -28,7 +28,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--listen", metavar="udp:HOST:PORT", type=_listen, default=("127.0.0.1", 14560),
         help="UDP address to bind (default udp:127.0.0.1:14560; a non-loopback host needs --allow-remote)",
     )
-    parser.add_argument("--allow-remote", action="store_true", help="permit a non-loopback --listen host")
+    parser.add_argument("--allow-remote", action="store_true", help="permit a non-loopback --listen or --out host")
+    parser.add_argument(
+        "--out", metavar="udp:HOST:PORT", action="append", default=[],
+        help="also send to this address from the start, for a listening ground station (MAVProxy "
+        "--master=udpin:HOST:PORT, MAVSDK udpin://HOST:PORT); repeat for several",
+    )
     parser.add_argument("--lockstep", action="store_true", help="simulator is the clock; wait for each answer")
     parser.add_argument("--seed", type=int, default=0, help="seed of turbulence and sensor noise (default 0)")
     parser.add_argument(
@@ -82,19 +87,12 @@ def _status_line(stats: dict, *, lockstep: bool) -> str:
     )
 
 
-def run(args: argparse.Namespace) -> int:
-    from autopilot.signing import signing_config
-    from hil.sim import SimConfig, Simulator
+def _config(args: argparse.Namespace, signing: object) -> object:
+    from hil.sim import SimConfig
 
     host, port = args.listen
-    signing, warning = signing_config(
-        key_file=args.signing_key, passphrase=args.signing_passphrase,
-        link_id=0 if args.signing_link_id is None else args.signing_link_id,
-    )
-    if warning is not None:
-        print(f"WARNING: {warning}", file=sys.stderr)
     chosen = {"aircraft": args.aircraft} if args.aircraft else {}
-    config = SimConfig(
+    return SimConfig(
         **chosen,
         listen_host=host,
         listen_port=port,
@@ -110,21 +108,61 @@ def run(args: argparse.Namespace) -> int:
         control_rate_hz=args.control_rate,
         pack_frames=args.pack_frames,
         signing=signing,
+        out=tuple(args.out),
     )
+
+
+def defaults_note(config: object) -> str | None:
+    """A line saying how this simulator differs from ``autopilot fly``'s built-in one by default, or None."""
+    from autopilot.config import FlyConfig
+
+    fly = FlyConfig()
+    flown = {"turbulence": fly.sim_turbulence, "sensor_noise": fly.sim_noise}
+    differs = [f"{k} {getattr(config, k)!r} (fly: {v!r})" for k, v in flown.items() if getattr(config, k) != v]
+    if not differs:
+        return None
+    return (
+        "Note: " + ", ".join(differs) + "; for the flight `autopilot fly` flies on its own simulator, "
+        "add --turbulence off --no-noise"
+    )
+
+
+def _where(args: argparse.Namespace, simulator: object, signing: object) -> str:
+    host, _ = args.listen
+    where = f"udp:{host}:{simulator.port}"
+    if args.allow_remote:
+        where += " (non-loopback bind allowed by --allow-remote)"
+        if not ipaddress.ip_address(host).is_loopback:
+            print(
+                f"WARNING: listening on {host}, beyond loopback: anyone who can reach it can command the "
+                "vehicle" + ("" if signing is not None else "; use MAVLink signing (--signing-key)"),
+                file=sys.stderr,
+            )
+    if signing is not None:
+        where += ", MAVLink 2 signing on"
+    if args.out:
+        where += ", sending to " + ", ".join(args.out)
+    return where
+
+
+def run(args: argparse.Namespace) -> int:
+    from autopilot.signing import signing_config
+    from hil.sim import Simulator
+
+    signing, warning = signing_config(
+        key_file=args.signing_key, passphrase=args.signing_passphrase,
+        link_id=0 if args.signing_link_id is None else args.signing_link_id,
+    )
+    if warning is not None:
+        print(f"WARNING: {warning}", file=sys.stderr)
+    config = _config(args, signing)
     with Simulator(config) as simulator:
         mode = "lockstep" if config.lockstep else f"real time x{config.speedup:g}"
-        where = f"udp:{host}:{simulator.port}"
-        if args.allow_remote:
-            where += " (non-loopback bind allowed by --allow-remote)"
-            if not ipaddress.ip_address(host).is_loopback:
-                print(
-                    f"WARNING: listening on {host}, beyond loopback: anyone who can reach it can command the "
-                    "vehicle" + ("" if signing is not None else "; use MAVLink signing (--signing-key)"),
-                    file=sys.stderr,
-                )
-        if signing is not None:
-            where += ", MAVLink 2 signing on"
+        where = _where(args, simulator, signing)
         print(f"Simulated {simulator.aircraft.name} on {where}, {mode}; connect with {simulator.connect_url}. Ctrl-C stops.")
+        note = defaults_note(config)
+        if note is not None:
+            print(note)
         last = 0.0
         interactive = sys.stdout.isatty()
 

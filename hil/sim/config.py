@@ -28,6 +28,9 @@ DEFAULT_RATES_HZ: Mapping[str, float] = {
     "GLOBAL_POSITION_INT": 10.0,
     "HIL_STATE_QUATERNION": 50.0,
     "SERVO_OUTPUT_RAW": 10.0,
+    "EXTENDED_SYS_STATE": 1.0,
+    "GPS_RAW_INT": 5.0,
+    "HOME_POSITION": 0.2,
 }
 
 #: Highest rate a telemetry message may be asked for, Hz.
@@ -105,6 +108,12 @@ class SimConfig:
         Token bucket on received datagrams (a datagram costs one token per
         started 280 bytes, one maximal MAVLink 2 frame); beyond it datagrams
         are dropped undecoded and counted as ``flood``.
+    out:
+        Addresses (``"udp:HOST:PORT"``) the simulator sends to from the start,
+        before anyone has sent it anything, as SITL's ``--out`` does: for
+        listening ground stations (MAVProxy ``--master=udpin:``, MAVSDK
+        ``udpin://``). They stay peers for the whole run. Loopback only unless
+        ``allow_remote`` is set.
     signing:
         MAVLink 2 signing key and link id (:mod:`hil.mavlink.signing`): every frame
         sent is signed, and only frames signed with the key, with growing
@@ -133,6 +142,7 @@ class SimConfig:
     flood_packets_per_s: float = 20000.0
     flood_burst_packets: int = 2000
     signing: SigningConfig | None = None
+    out: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         if not isinstance(self.aircraft, (str, Path, Aircraft)):
@@ -189,6 +199,13 @@ class SimConfig:
             if isinstance(rate, bool) or not isinstance(rate, (int, float)) or not 0.0 <= rate <= MAX_RATE_HZ:
                 raise SimError(f"rates_hz[{name!r}]: expected 0..{MAX_RATE_HZ:g} Hz (0 = off), got {rate!r}")
         object.__setattr__(self, "rates_hz", dict(self.rates_hz))
+        object.__setattr__(self, "out", tuple(self.out))
+        for url in self.out:
+            parse_out(url, allow_remote=self.allow_remote)
+
+    def out_addresses(self) -> list[tuple[str, int]]:
+        """The ``out`` addresses as (host, port)."""
+        return [parse_out(url, allow_remote=self.allow_remote) for url in self.out]
 
     def telemetry_rates_hz(self) -> dict[str, float]:
         """Every telemetry message with its configured rate in Hz."""
@@ -203,6 +220,22 @@ class SimConfig:
     def steps_per_frame(self) -> int:
         """Physics steps per lockstep control period."""
         return int(round(self.physics_rate_hz / self.control_rate_hz))
+
+
+def parse_out(url: object, *, allow_remote: bool) -> tuple[str, int]:
+    """``"udp:HOST:PORT"`` -> (HOST, PORT); :class:`SimError` naming what is allowed otherwise."""
+    allowed = "allowed: udp:HOST:PORT with an IPv4 HOST and PORT 1..65535, e.g. udp:127.0.0.1:14550"
+    scheme, _, rest = str(url).partition(":")
+    host, _, port = rest.rpartition(":")
+    try:
+        address = ipaddress.ip_address(host)
+    except ValueError:
+        address = None
+    if scheme != "udp" or address is None or address.version != 4 or not port.isdigit() or not 1 <= int(port) <= 65535:
+        raise SimError(f"out: got {url!r}; {allowed}")
+    if not address.is_loopback and not allow_remote:
+        raise SimError(f"out: {url!r} is beyond loopback; sending there needs allow_remote=True (--allow-remote)")
+    return host, int(port)
 
 
 def _check_int(value: object, name: str, lo: int, hi: int) -> None:

@@ -2,6 +2,8 @@
 
 A *peer* is whoever sent the simulator valid MAVLink; peers silent for
 :data:`PEER_EXPIRY_S` are forgotten and at most :data:`MAX_PEERS` are kept.
+Fixed peers (the configuration's ``out`` addresses) are peers from the start
+and are never forgotten, so the simulator can send first.
 Every datagram is charged to a token bucket (``flood_packets_per_s``, burst
 ``flood_burst_packets``) by its size in :data:`FRAME_BUDGET_BYTES`; what the
 bucket refuses is counted as ``flood`` and dropped unread.
@@ -46,11 +48,13 @@ class UdpPort:
         counters: Counter[str],
         rejected: Counter[str],
         clock: Callable[[], float],
+        fixed_peers: tuple[Address, ...] = (),
     ) -> None:
         self.host = host
         self.requested_port = port
         self.sock: socket.socket | None = None
-        self.peers: dict[Address, float] = {}
+        self.fixed_peers = tuple(fixed_peers)
+        self.peers: dict[Address, float] = dict.fromkeys(self.fixed_peers, float("inf"))
         self._counters = counters
         self._rejected = rejected
         self._clock = clock
@@ -125,6 +129,8 @@ class UdpPort:
 
     def touch_peer(self, address: Address, now: float) -> None:
         """Remember ``address`` as a peer heard from at ``now`` (while there is room)."""
+        if address in self.fixed_peers:
+            return
         if address in self.peers or len(self.peers) < MAX_PEERS:
             self.peers[address] = now
 

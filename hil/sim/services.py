@@ -1,7 +1,10 @@
 """What a ground station asks of the vehicle: commands, parameters, stream rates.
 
 * ``COMMAND_LONG`` -> ``COMMAND_ACK`` for every command addressed to system 1
-  (or broadcast): ``MAV_CMD_SET_MESSAGE_INTERVAL`` (param1 message id, param2
+  (or broadcast). Only the controller's system id may change the vehicle; a
+  command from any other system is answered ``MAV_RESULT_DENIED`` (and counted
+  as ``wrong_sysid``), except the read-only ones (:data:`READ_ONLY_COMMANDS`),
+  which any system may ask: ``MAV_CMD_SET_MESSAGE_INTERVAL`` (param1 message id, param2
   interval µs; -1 stops, 0 restores the configured rate),
   ``MAV_CMD_GET_MESSAGE_INTERVAL`` (answers ``MESSAGE_INTERVAL``),
   ``MAV_CMD_REQUEST_MESSAGE`` (sends it once; also ``AUTOPILOT_VERSION``,
@@ -10,9 +13,11 @@
   units·s); anything else is ``MAV_RESULT_UNSUPPORTED``.
 * ``REQUEST_DATA_STREAM``: stream groups as ArduPilot's (see
   :data:`hil.sim.telemetry.DATA_STREAMS`), ``start_stop`` 0 stops.
-* ``PARAM_REQUEST_LIST`` / ``PARAM_REQUEST_READ``: the simulator's own
-  read-only parameters (:func:`parameters`); ``PARAM_SET`` is answered with
-  the unchanged value.
+* ``PARAM_REQUEST_LIST`` / ``PARAM_REQUEST_READ`` (from any system): the
+  simulator's own read-only parameters (:func:`parameters`); ``PARAM_SET``
+  from the controller is answered with the unchanged value.
+* ``REQUEST_DATA_STREAM``, ``PARAM_SET`` and ``COMMAND_INT`` from any other
+  system are refused without an answer (the messages have none) and counted.
 
 In lockstep ``HIL_STATE_QUATERNION`` closes every frame; its rate cannot be
 changed there (``MAV_RESULT_DENIED``). Nor can ``HEARTBEAT``'s, ever: it is
@@ -35,6 +40,16 @@ IMPULSE_COMMAND = mavlink.MAV_CMD_USER_1
 SYSTEM_ID = 1
 COMPONENT_ID = mavlink.MAV_COMP_ID_AUTOPILOT1
 _NAMES_BY_ID = {v: k for k, v in MESSAGE_IDS.items()}
+#: Commands that change nothing: answered whichever system asks.
+READ_ONLY_COMMANDS = frozenset(
+    {
+        mavlink.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES,
+        mavlink.MAV_CMD_REQUEST_MESSAGE,
+        mavlink.MAV_CMD_GET_MESSAGE_INTERVAL,
+    }
+)
+#: The simulator's own version in AUTOPILOT_VERSION's ``flight_sw_version`` (major, minor, patch, type 255 = release).
+SOFTWARE_VERSION = (0, 1, 0, 255)
 
 
 def parameters(config: SimConfig, settings: VehicleSettings, trim_airspeed_m_s: float) -> list[tuple[str, float]]:
@@ -58,10 +73,25 @@ def parameters(config: SimConfig, settings: VehicleSettings, trim_airspeed_m_s: 
 
 @dataclass
 class Reply:
-    """Messages to send in answer, and telemetry to send once now."""
+    """Messages to send in answer, telemetry to send once now, and whether the request was refused."""
 
     messages: list[mavlink.MAVLink_message]
     send_once: list[str]
+    refused: bool = False
+
+
+#: What a ground station may ask of the vehicle.
+_REQUESTS = frozenset(
+    {"COMMAND_LONG", "COMMAND_INT", "REQUEST_DATA_STREAM", "PARAM_REQUEST_LIST", "PARAM_REQUEST_READ", "PARAM_SET"}
+)
+
+
+def _read_only(msg: mavlink.MAVLink_message) -> bool:
+    """Whether ``msg`` only asks (parameters, intervals, a message once) and changes nothing."""
+    kind = msg.get_type()
+    return kind in ("PARAM_REQUEST_LIST", "PARAM_REQUEST_READ") or (
+        kind == "COMMAND_LONG" and msg.command in READ_ONLY_COMMANDS
+    )
 
 
 class Services:
@@ -82,30 +112,34 @@ class Services:
         self._lockstep = lockstep
         self._apply_impulse = apply_impulse
 
-    def handle(self, msg: mavlink.MAVLink_message, now_step: int) -> Reply | None:
-        """The reply to ``msg``, or None when it asks nothing of us."""
+    def handle(self, msg: mavlink.MAVLink_message, now_step: int, *, from_controller: bool) -> Reply | None:
+        """The reply to ``msg``, or None when it asks nothing of us.
+
+        ``from_controller``: ``msg`` comes from the controller's system id, the
+        only one that may change the vehicle.
+        """
         kind = msg.get_type()
-        if kind == "COMMAND_LONG":
-            if msg.target_system not in (0, SYSTEM_ID):
-                return None
-            return self._command(msg, now_step)
-        if kind == "REQUEST_DATA_STREAM":
-            if msg.target_system in (0, SYSTEM_ID):
-                for name in DATA_STREAMS.get(msg.req_stream_id, ()):
-                    if self._lockstep and name == "HIL_STATE_QUATERNION":
-                        continue
-                    rate = float(msg.req_message_rate) if msg.start_stop else 0.0
-                    self._schedule.set_rate(name, rate, now_step=now_step)
+        if kind not in _REQUESTS:
             return None
+        ours = msg.target_system in (0, SYSTEM_ID)
+        if not from_controller and not _read_only(msg):
+            denied = [self._ack(msg, mavlink.MAV_RESULT_DENIED)] if kind == "COMMAND_LONG" and ours else []
+            return Reply(denied, [], refused=True)
+        if not ours:
+            return None
+        if kind == "COMMAND_LONG":
+            return self._command(msg, now_step)
         if kind == "PARAM_REQUEST_LIST":
-            if msg.target_system not in (0, SYSTEM_ID):
-                return None
             return Reply([self._param_value(i) for i in range(len(self._params))], [])
         if kind in ("PARAM_REQUEST_READ", "PARAM_SET"):
-            if msg.target_system not in (0, SYSTEM_ID):
-                return None
             index = self._param_index(msg)
             return None if index is None else Reply([self._param_value(index)], [])
+        if kind == "REQUEST_DATA_STREAM":
+            for name in DATA_STREAMS.get(msg.req_stream_id, ()):
+                if self._lockstep and name == "HIL_STATE_QUATERNION":
+                    continue
+                rate = float(msg.req_message_rate) if msg.start_stop else 0.0
+                self._schedule.set_rate(name, rate, now_step=now_step)
         return None
 
     def _param_index(self, msg: mavlink.MAVLink_message) -> int | None:
@@ -124,8 +158,17 @@ class Services:
         )
 
     def _autopilot_version(self) -> mavlink.MAVLink_message:
-        capabilities = mavlink.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
-        return self._mav.autopilot_version_encode(capabilities, 0, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0, 0)
+        """What this vehicle is: MAVLink 2, float parameters, message intervals; the simulator's version."""
+        capabilities = (
+            mavlink.MAV_PROTOCOL_CAPABILITY_MAVLINK2
+            | mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
+            | mavlink.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
+        )
+        major, minor, patch, kind = SOFTWARE_VERSION
+        version = (major << 24) | (minor << 16) | (patch << 8) | kind
+        return self._mav.autopilot_version_encode(
+            capabilities, version, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0, SYSTEM_ID
+        )
 
     def _ack(self, msg: mavlink.MAVLink_message, result: int) -> mavlink.MAVLink_message:
         return self._mav.command_ack_encode(

@@ -60,8 +60,6 @@ REJECT_REPORT_INTERVAL_S = 1.0
 MAX_CHUNK_STEPS = 50
 
 Stop = Callable[[], bool]
-#: Requests that change the vehicle (commands, stream rates, parameters): only from the controller's system id.
-_COMMANDING = ("COMMAND_LONG", "COMMAND_INT", "REQUEST_DATA_STREAM", "PARAM_SET")
 
 
 def _load_aircraft(config: SimConfig) -> Aircraft:
@@ -110,7 +108,8 @@ class Simulator:
         self.rejected: Counter[str] = Counter({kind: 0 for kind in REJECT_KINDS})
         self._checker, self._parser, self._encoder = _wire(config, self.rejected)
         self._schedule = Schedule(config.telemetry_rates_hz(), physics_rate_hz=config.physics_rate_hz)
-        self._builder = TelemetryBuilder(self._encoder.mav, elevator=aircraft.input("elevator"))
+        home = (self.settings.latitude_deg, self.settings.longitude_deg, self.settings.altitude_m)
+        self._builder = TelemetryBuilder(self._encoder.mav, elevator=aircraft.input("elevator"), home=home)
         self._inputs = ControlInputs(
             self.vehicle,
             controller_sysid=config.controller_sysid,
@@ -126,6 +125,7 @@ class Simulator:
             apply_impulse=self._impulse,
         )
         self._notices: list[tuple[int, str]] = []
+        self._refused_systems: set[int] = set()
         self._reported: dict[str, int] = dict.fromkeys(REJECT_KINDS, 0)
         self._last_report_us = -(10**12)
         self.counters: Counter[str] = Counter(
@@ -141,6 +141,7 @@ class Simulator:
             counters=self.counters,
             rejected=self.rejected,
             clock=clock,
+            fixed_peers=tuple(config.out_addresses()),
         )
         lead_s = config.realtime_send_lead_s
         self._send_lead = SendLead(lead_s) if lead_s > 0.0 and not config.lockstep else None
@@ -445,9 +446,6 @@ class Simulator:
         """Act on one message; True when it is a lockstep answer."""
         kind = msg.get_type()
         now_us = self.vehicle.time_us
-        if kind in _COMMANDING and msg.get_srcSystem() != self.config.controller_sysid:
-            self.rejected["wrong_sysid"] += 1
-            return False
         if kind == "HIL_ACTUATOR_CONTROLS":
             accepted = self._inputs.hil_actuator_controls(msg, now_us)
             return accepted and bool(msg.flags & LOCKSTEP_FLAG)
@@ -455,8 +453,11 @@ class Simulator:
             if msg.target_system != SYSTEM_ID:
                 return False
             return self._inputs.rc_channels_override(msg, now_us)
-        reply = self._services.handle(msg, self.vehicle.steps)
+        source = msg.get_srcSystem()
+        reply = self._services.handle(msg, self.vehicle.steps, from_controller=source == self.config.controller_sysid)
         if reply is not None:
+            if reply.refused:
+                self._refuse(source)
             messages = list(reply.messages)
             if reply.send_once:
                 state = self.vehicle.snapshot()
@@ -464,6 +465,14 @@ class Simulator:
                 messages += [self._builder.build(name, state, status) for name in reply.send_once]
             self._send(messages)
         return False
+
+    def _refuse(self, source: int) -> None:
+        """Count a request from a system other than the controller's; say so once per system."""
+        self.rejected["wrong_sysid"] += 1
+        if source not in self._refused_systems:
+            self._refused_systems.add(source)
+            text = f"sys {source} refused: commands from {self.config.controller_sysid} only"
+            self._notices.append((mavlink.MAV_SEVERITY_WARNING, text))
 
     # -- reporting ------------------------------------------------------------------------
 

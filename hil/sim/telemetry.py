@@ -20,11 +20,25 @@ it. Units and frames (MAVLink's):
 * ``SERVO_OUTPUT_RAW``: actuator *positions* as PWM µs, ArduPlane order
   (servo2 elevator ``1500 + 500 norm``, servo3 throttle ``1000 + 1000 t``),
   so clipping and lag are visible.
-* ``SYS_STATUS``: ``errors_comm`` = all rejected inputs, ``errors_count1`` bad CRC,
+* ``HEARTBEAT``: a fixed-wing vehicle that introduces itself as ArduPilot
+  (``MAV_AUTOPILOT_ARDUPILOTMEGA``) in ArduPlane's MANUAL mode (custom mode
+  0), armed, HIL, as ArduPlane SITL does, so ground stations (MAVProxy,
+  MAVSDK, QGroundControl) name its mode. It is not ArduPilot: it answers only
+  what :mod:`hil.sim.services` lists.
+* ``SYS_STATUS``: the sensors an airborne fixed-wing has (gyro, accelerometer,
+  magnetometer, static and differential pressure, GPS, AHRS, pre-arm checks)
+  present, enabled and healthy; the geofence bit healthy (not breached) and
+  not present; a constant nominal battery (:data:`BATTERY_VOLTAGE_V`, 100 %,
+  not simulated); ``errors_comm`` = all rejected inputs, ``errors_count1`` bad CRC,
   ``errors_count2`` garbage + truncated + bad frame, ``errors_count3`` unknown id,
   ``errors_count4`` rejected commands (wrong sysid, non-finite, PWM out of range),
   ``drop_rate_comm`` flood drops in c% of datagrams received; ``load`` the
   real-time loop's busy fraction in ‰ (0 in lockstep).
+* ``EXTENDED_SYS_STATE``: in the air, not a VTOL.
+* ``GPS_RAW_INT``: a 3D fix with :data:`GPS_SATELLITES` satellites at the true
+  position (altitude mm MSL, ground speed cm/s, course over ground cdeg).
+* ``HOME_POSITION``: the start point (the aircraft file's ``[simulator]``
+  latitude, longitude and altitude).
 """
 
 from __future__ import annotations
@@ -45,6 +59,9 @@ EMISSION_ORDER = (
     "VFR_HUD",
     "GLOBAL_POSITION_INT",
     "SERVO_OUTPUT_RAW",
+    "EXTENDED_SYS_STATE",
+    "GPS_RAW_INT",
+    "HOME_POSITION",
     "HIL_STATE_QUATERNION",
 )
 
@@ -53,17 +70,36 @@ MESSAGE_IDS: Mapping[str, int] = {name: getattr(mavlink, f"MAVLINK_MSG_ID_{name}
 
 #: REQUEST_DATA_STREAM stream id -> messages it switches (ArduPilot's grouping).
 DATA_STREAMS: Mapping[int, tuple[str, ...]] = {
-    mavlink.MAV_DATA_STREAM_EXTENDED_STATUS: ("SYS_STATUS",),
+    mavlink.MAV_DATA_STREAM_EXTENDED_STATUS: ("SYS_STATUS", "EXTENDED_SYS_STATE", "GPS_RAW_INT"),
     mavlink.MAV_DATA_STREAM_RC_CHANNELS: ("SERVO_OUTPUT_RAW",),
     mavlink.MAV_DATA_STREAM_POSITION: ("GLOBAL_POSITION_INT",),
     mavlink.MAV_DATA_STREAM_EXTRA1: ("ATTITUDE",),
     mavlink.MAV_DATA_STREAM_EXTRA2: ("VFR_HUD",),
     mavlink.MAV_DATA_STREAM_RAW_SENSORS: ("HIL_STATE_QUATERNION",),
-    mavlink.MAV_DATA_STREAM_ALL: EMISSION_ORDER[1:],
+    mavlink.MAV_DATA_STREAM_ALL: tuple(n for n in EMISSION_ORDER[1:] if n != "HOME_POSITION"),
 }
 
 UINT16_MAX = 65535
 INT16_MAX = 32767
+#: The constant battery SYS_STATUS reports (a 3-cell pack, full; not simulated).
+BATTERY_VOLTAGE_V = 12.6
+#: Satellites GPS_RAW_INT reports (a steady 3D fix).
+GPS_SATELLITES = 12
+#: SYS_STATUS: the sensors present, enabled and healthy.
+_SENSORS = (
+    mavlink.MAV_SYS_STATUS_SENSOR_3D_GYRO
+    | mavlink.MAV_SYS_STATUS_SENSOR_3D_ACCEL
+    | mavlink.MAV_SYS_STATUS_SENSOR_3D_MAG
+    | mavlink.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
+    | mavlink.MAV_SYS_STATUS_SENSOR_DIFFERENTIAL_PRESSURE
+    | mavlink.MAV_SYS_STATUS_SENSOR_GPS
+    | mavlink.MAV_SYS_STATUS_AHRS
+    | mavlink.MAV_SYS_STATUS_PREARM_CHECK
+)
+#: ArduPilot-aware tools read a geofence health bit that is clear as "fence breached".
+_HEALTH = _SENSORS | mavlink.MAV_SYS_STATUS_GEOFENCE
+#: ArduPlane's MANUAL mode number.
+MANUAL_MODE = 0
 
 
 class Schedule:
@@ -120,9 +156,11 @@ def elevator_norm(signal: Signal, value: float) -> float:
 class TelemetryBuilder:
     """Builds each telemetry message from a :class:`~hil.sim.vehicle.VehicleState`."""
 
-    def __init__(self, mav: mavlink.MAVLink, *, elevator: Signal) -> None:
+    def __init__(self, mav: mavlink.MAVLink, *, elevator: Signal, home: tuple[float, float, float]) -> None:
+        """``home``: latitude deg, longitude deg, altitude m MSL of the start point."""
         self._mav = mav
         self._elevator = elevator
+        self._home = home
 
     def build(self, name: str, state: VehicleState, status: Mapping[str, int]) -> mavlink.MAVLink_message:
         return getattr(self, f"_{name.lower()}")(state, status)
@@ -135,21 +173,16 @@ class TelemetryBuilder:
             | mavlink.MAV_MODE_FLAG_SAFETY_ARMED
         )
         return self._mav.heartbeat_encode(
-            mavlink.MAV_TYPE_FIXED_WING, mavlink.MAV_AUTOPILOT_GENERIC, base_mode, 0, mavlink.MAV_STATE_ACTIVE
+            mavlink.MAV_TYPE_FIXED_WING, mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA, base_mode, MANUAL_MODE,
+            mavlink.MAV_STATE_ACTIVE,
         )
 
     def _sys_status(self, state: VehicleState, status: Mapping[str, int]) -> mavlink.MAVLink_message:
-        sensors = (
-            mavlink.MAV_SYS_STATUS_SENSOR_3D_GYRO
-            | mavlink.MAV_SYS_STATUS_SENSOR_DIFFERENTIAL_PRESSURE
-            | mavlink.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
-            | mavlink.MAV_SYS_STATUS_SENSOR_GPS
-        )
         return self._mav.sys_status_encode(
-            sensors, sensors, sensors,
+            _SENSORS, _SENSORS, _HEALTH,
             min(status["load_permille"], 1000),
-            UINT16_MAX, -1,  # voltage, current: not simulated
-            -1,  # battery remaining: not simulated
+            int(round(BATTERY_VOLTAGE_V * 1000.0)), -1,  # mV; current: not measured
+            100,  # battery remaining %
             min(status["drop_rate_cpercent"], 10000),
             min(status["errors_comm"], UINT16_MAX),
             min(status["errors_count1"], UINT16_MAX),
@@ -183,6 +216,26 @@ class TelemetryBuilder:
         throttle_pwm = int(round(1000.0 + 1000.0 * state.throttle_norm))
         return self._mav.servo_output_raw_encode(
             state.time_us % 2**32, 0, 1500, elevator_pwm, throttle_pwm, 1500, 0, 0, 0, 0
+        )
+
+    def _extended_sys_state(self, state: VehicleState, status: Mapping[str, int]) -> mavlink.MAVLink_message:
+        return self._mav.extended_sys_state_encode(mavlink.MAV_VTOL_STATE_UNDEFINED, mavlink.MAV_LANDED_STATE_IN_AIR)
+
+    def _gps_raw_int(self, state: VehicleState, status: Mapping[str, int]) -> mavlink.MAVLink_message:
+        return self._mav.gps_raw_int_encode(
+            state.time_us, mavlink.GPS_FIX_TYPE_3D_FIX,
+            int(round(state.latitude_deg * 1e7)), int(round(state.longitude_deg * 1e7)),
+            int(round(state.altitude_m * 1000.0)),
+            100, 150,  # eph, epv: HDOP 1.0, VDOP 1.5
+            _clip_u16(state.groundspeed_m_s * 100.0), int(round(state.course_deg * 100.0)) % 36000,
+            GPS_SATELLITES,
+        )
+
+    def _home_position(self, state: VehicleState, status: Mapping[str, int]) -> mavlink.MAVLink_message:
+        latitude_deg, longitude_deg, altitude_m = self._home
+        return self._mav.home_position_encode(
+            int(round(latitude_deg * 1e7)), int(round(longitude_deg * 1e7)), int(round(altitude_m * 1000.0)),
+            0.0, 0.0, 0.0, [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, state.time_us,
         )
 
     def _hil_state_quaternion(self, state: VehicleState, status: Mapping[str, int]) -> mavlink.MAVLink_message:
