@@ -104,7 +104,7 @@ def _saturate_then_release(c, method: str):
 
 def test_long_saturation_ends_without_windup(paper) -> None:
     # An unreachable airspeed setpoint (+30 m/s: throttle pinned at full) for 30 s, then back to trim.
-    # Bound (README, "Anti-windup"): after the release the airspeed rises by at most 2 % of the speed gained
+    # Bound (docs/flying.md, "Control law"): after the release the airspeed rises by at most 2 % of the speed gained
     # while saturated, and undershoots trim by at most 10 % of it; pitch stays decoupled.
     c = paper.controller
     saturated, gained, after, ys = _saturate_then_release(c, "conditioning")

@@ -99,7 +99,7 @@ def _saturate(controller, anti_windup: str):
 
 def test_long_saturation_over_udp_ends_without_windup(paper) -> None:
     # +30 m/s (throttle pinned at full) for 30 s, then back to trim, with the simulator's servo and engine
-    # lags on. Bound (README, "Anti-windup"): after the release the airspeed rises by at most 5 % of the
+    # lags on. Bound (docs/flying.md, "Control law"): after the release the airspeed rises by at most 5 % of the
     # speed gained while saturated (the engine's 0.5 s spool lag and 0.5 /s throttle rate limit keep it
     # accelerating briefly, whatever the controller does) and undershoots trim by at most 10 % of it.
     # The same flight without anti-windup winds up: several times more.

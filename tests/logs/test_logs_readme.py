@@ -1,4 +1,4 @@
-"""The README's run-log table lists every topic and field of logs/channels.py."""
+"""The run-log docs' channel table (docs/run-logs.md) lists every topic and field of logs/channels.py."""
 
 from __future__ import annotations
 
@@ -6,15 +6,15 @@ from pathlib import Path
 
 from logs.channels import ALL_CHANNELS
 
-README = Path(__file__).resolve().parents[2] / "README.md"
+RUN_LOG_DOCS = Path(__file__).resolve().parents[2] / "docs" / "run-logs.md"
 
 
-def test_readme_lists_every_channel_and_field() -> None:
-    section = README.read_text().split("## Run logs", 1)[1].split("\n## ", 1)[0]
+def test_run_log_docs_list_every_channel_and_field() -> None:
+    section = RUN_LOG_DOCS.read_text().split("## Channels", 1)[1].split("\n## ", 1)[0]
     rows = {line.split("|")[1].strip(): line for line in section.splitlines() if line.startswith("| `/")}
     for channel in ALL_CHANNELS:
         row = next((line for topics, line in rows.items() if f"`{channel.topic}`" in topics), None)
-        assert row is not None, f"{channel.topic} missing from the README table"
+        assert row is not None, f"{channel.topic} missing from the table of docs/run-logs.md"
         if channel.schema is None:
             continue
         assert f"`{channel.schema_name}`" in row

@@ -1,6 +1,6 @@
 """Files: nothing from the network becomes a path; an altered controller file is refused.
 
-Review of the paths from the network (README, "Security"): the bridge reads
+Review of the paths from the network (docs/security.md, "Files"): the bridge reads
 STATUSTEXT (into an event message), COMMAND_LONG/INT (numbers), telemetry
 (numbers); the simulator reads PARAM_* names (compared with its own names),
 COMMAND_LONG (numbers). No received field reaches ``open``. The test below
