@@ -9,9 +9,6 @@ ROOT = Path(__file__).resolve().parents[1]
 README = ROOT / "README.md"
 DOCS = ROOT / "docs"
 MAX_README_LINES = 250
-#: Pages the README links to that the lead adds on another branch (issue 13). A name here
-#: is accepted only while its file is missing; delete the entry once the file is on main.
-PAGES_ADDED_ELSEWHERE = {DOCS / "architecture.md"}
 #: A Markdown inline link or image: [text](target) or ![alt](target).
 LINK = re.compile(r"!?\[[^\]]*\]\(([^)\s]+)(?:\s+\"[^\"]*\")?\)")
 
@@ -69,7 +66,7 @@ def test_every_relative_link_of_the_readme_and_docs_exists() -> None:
         for target in _relative_links(page):
             path = (page.parent / target.split("#", 1)[0]).resolve()
             checked += 1
-            if not path.exists() and path not in PAGES_ADDED_ELSEWHERE:
+            if not path.exists():
                 broken.append(f"{page.relative_to(ROOT)}: {target}")
     assert checked > 0, "no relative links found: the link pattern is broken"
     assert not broken, "links to missing files:\n" + "\n".join(broken)
