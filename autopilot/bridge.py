@@ -244,9 +244,9 @@ class Bridge:
     """
 
     def __init__(self, controller: Any, scenario: Scenario, config: FlyConfig) -> None:
-        if abs(float(controller.rate_hz) - config.rate_hz) > 1e-9 * config.rate_hz:
+        if abs(float(controller.rate_hz) - config.timing.rate_hz) > 1e-9 * config.timing.rate_hz:
             raise ConfigError(
-                f"rate_hz: got {config.rate_hz!r}, but the controller file is discretized for "
+                f"rate_hz: got {config.timing.rate_hz!r}, but the controller file is discretized for "
                 f"{controller.rate_hz!r} Hz; allowed: the controller's rate (redesign with --rate-hz)"
             )
         names_in = tuple(s.name for s in controller.inputs)
@@ -273,8 +273,8 @@ class Bridge:
             output_min=[s.min for s in self._outputs],
             output_max=[s.max for s in self._outputs],
             output_rate_limit_per_s=[s.rate_limit_per_s for s in self._outputs],
-            anti_windup=config.anti_windup,
-            anti_windup_gain=config.anti_windup_gain,
+            anti_windup=config.law.anti_windup,
+            anti_windup_gain=config.law.anti_windup_gain,
         )
         self._trim_command = tuple(float(s.trim) for s in self._outputs)
         base = [
@@ -284,15 +284,15 @@ class Bridge:
         for signal, value in zip(self._inputs, base):
             if reason := plausibility(value, signal.min, signal.max, f"base setpoint {signal.name}"):
                 raise ConfigError(f"scenario {scenario.name}: {reason}")
-        self._encoder = mavlink.MAVLink(None, srcSystem=config.source_system, srcComponent=config.source_component)
+        self._encoder = mavlink.MAVLink(None, srcSystem=config.link.source_system, srcComponent=config.link.source_component)
         self._seq = 0
         self._parser = mavlink.MAVLink(None)
         self._parser.robust_parsing = True
-        self._datagrams = config.connect is None or config.connect.startswith(("udpin:", "udpout:", "udp:"))
-        self._period_ns = config.period_ns
-        self._timeout_ns = config.telemetry_timeout_ticks * self._period_ns
-        self._heartbeat_timeout_ns = round(config.heartbeat_timeout_s * _NS_PER_S)
-        self._heartbeat_interval_ns = round(config.heartbeat_interval_s * _NS_PER_S)
+        self._datagrams = config.link.connect is None or config.link.connect.startswith(("udpin:", "udpout:", "udp:"))
+        self._period_ns = config.timing.period_ns
+        self._timeout_ns = config.link.telemetry_timeout_ticks * self._period_ns
+        self._heartbeat_timeout_ns = round(config.link.heartbeat_timeout_s * _NS_PER_S)
+        self._heartbeat_interval_ns = round(config.link.heartbeat_interval_s * _NS_PER_S)
         self.counters = BridgeCounters()
         self._airspeed: Sample | None = None
         self._pitch: Sample | None = None
@@ -326,7 +326,7 @@ class Bridge:
 
         controller = parse_controller_document(controller_json, source=f"{source}: controller.json")
         scenario = parse_scenario_toml(scenario_toml, source=f"{source}: scenario.toml")
-        config = parse_config_toml(config_toml, source=f"{source}: config.toml")
+        config = parse_config_toml(config_toml, source=f"{source}: config.toml", legacy=True)
         return cls(controller, scenario, config)
 
     @classmethod
@@ -393,7 +393,7 @@ class Bridge:
             frames = codec.unpack_datagram(data)
             readers = self._field_readers
             if frames is not None and all(frame[0].msg_id in readers for frame in frames):
-                target, counters = self.config.target_system, self.counters
+                target, counters = self.config.link.target_system, self.counters
                 for layout, system_id, _, values, _, _ in frames:
                     counters.messages += 1
                     if system_id != target:
@@ -418,7 +418,7 @@ class Bridge:
             self._on_message(msg, arrival_mono_ns)
 
     def _stamp(self, arrival_mono_ns: int) -> int:
-        if self.config.lockstep:
+        if self.config.timing.lockstep:
             return 0 if self._sim_time_us is None else self._sim_time_us * _NS_PER_US
         return arrival_mono_ns
 
@@ -434,16 +434,16 @@ class Bridge:
             return
         self.counters.messages += 1
         if msg_id in (mavlink.MAVLINK_MSG_ID_COMMAND_LONG, mavlink.MAVLINK_MSG_ID_COMMAND_INT):
-            if msg.get_srcSystem() not in (self.config.target_system, self.config.gcs_system):
+            if msg.get_srcSystem() not in (self.config.link.target_system, self.config.link.gcs_system):
                 self.counters.other_system += 1
                 return
-            if msg.target_system == self.config.source_system and msg.target_component in (
+            if msg.target_system == self.config.link.source_system and msg.target_component in (
                 0,
-                self.config.source_component,
+                self.config.link.source_component,
             ):
                 self._on_command(msg, arrival_mono_ns)
             return
-        if msg.get_srcSystem() != self.config.target_system:
+        if msg.get_srcSystem() != self.config.link.target_system:
             self.counters.other_system += 1
             return
         if msg_id == _MSG_HIL_STATE:
@@ -456,10 +456,10 @@ class Bridge:
         elif msg_id == _MSG_ATTITUDE:
             self._attitude(msg.time_boot_ms, msg.roll, msg.pitch, msg.rollspeed, msg.pitchspeed, arrival_mono_ns)
         elif msg_id == mavlink.MAVLINK_MSG_ID_HEARTBEAT:
-            if msg.get_srcComponent() == self.config.target_component:
+            if msg.get_srcComponent() == self.config.link.target_component:
                 self.counters.vehicle_heartbeats += 1
                 if self._vehicle_heartbeat_stamp_ns is None:
-                    self._event(arrival_mono_ns, LEVEL_INFO, "vehicle", f"vehicle {self.config.target_system} heartbeat")
+                    self._event(arrival_mono_ns, LEVEL_INFO, "vehicle", f"vehicle {self.config.link.target_system} heartbeat")
                 self._vehicle_heartbeat_stamp_ns = self._stamp(arrival_mono_ns)
         elif msg_id == mavlink.MAVLINK_MSG_ID_COMMAND_ACK:
             if msg.command == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL and msg.result == mavlink.MAV_RESULT_ACCEPTED:
@@ -498,7 +498,7 @@ class Bridge:
     ) -> None:
         reason = None
         airspeed = float(airspeed)
-        if self.config.measurement == "vfr_hud_attitude":
+        if self.config.link.measurement == "vfr_hud_attitude":
             _, reason = self._measure("airspeed", airspeed, None, arrival_mono_ns)
         self._telemetry(
             arrival_mono_ns, "VFR_HUD", None, reason, _VFR_HUD_KEYS,
@@ -511,7 +511,7 @@ class Bridge:
         vehicle_time_us = int(time_boot_ms) * 1000
         reason = None
         pitch, roll = float(pitch), float(roll)
-        if self.config.measurement == "vfr_hud_attitude":
+        if self.config.link.measurement == "vfr_hud_attitude":
             _, reason = self._measure("pitch", pitch, vehicle_time_us, arrival_mono_ns)
             self._roll = (roll, float(rollspeed))
         self._telemetry(
@@ -540,7 +540,7 @@ class Bridge:
             _Later(_true_state_payload, arrival_mono_ns, vehicle_time_us, true_airspeed / 100.0, pitch, pitchspeed,
                    altitude_m),
         ))
-        if self.config.measurement == "hil_state":
+        if self.config.link.measurement == "hil_state":
             airspeed = ind_airspeed / 100.0
             _, reason_a = self._measure("airspeed", airspeed, vehicle_time_us, arrival_mono_ns)
             _, reason_p = self._measure("pitch", pitch, vehicle_time_us, arrival_mono_ns)
@@ -615,7 +615,7 @@ class Bridge:
         if self._vehicle_heartbeat_stamp_ns is None:
             return "no vehicle heartbeat yet"
         if now_ns - self._vehicle_heartbeat_stamp_ns > self._heartbeat_timeout_ns:
-            return f"vehicle heartbeat lost (none for more than {self.config.heartbeat_timeout_s:g} s)"
+            return f"vehicle heartbeat lost (none for more than {self.config.link.heartbeat_timeout_s:g} s)"
         for name, sample in (("airspeed", self._airspeed), ("pitch", self._pitch)):
             if sample is None:
                 return f"no {name} telemetry yet"
@@ -623,7 +623,7 @@ class Bridge:
                 return f"freshest {name} rejected: {sample.reject_reason}"
             if now_ns - sample.stamp_ns > self._timeout_ns:
                 return (
-                    f"{name} telemetry stale (older than {self.config.telemetry_timeout_ticks} ticks, "
+                    f"{name} telemetry stale (older than {self.config.link.telemetry_timeout_ticks} ticks, "
                     f"{self._timeout_ns / 1e6:g} ms)"
                 )
         return None
@@ -659,12 +659,12 @@ class Bridge:
             attempts = self._interval_attempts
             if due and attempts < _INTERVAL_RETRIES:
                 interval_us = float(round(self._period_ns / _NS_PER_US))
-                for msg_id in _MEASURED_BY[cfg.measurement]:
+                for msg_id in _MEASURED_BY[cfg.link.measurement]:
                     out.append(
                         self._encode(
                             self._encoder.command_long_encode(
-                                cfg.target_system,
-                                cfg.target_component,
+                                cfg.link.target_system,
+                                cfg.link.target_component,
                                 mavlink.MAV_CMD_SET_MESSAGE_INTERVAL,
                                 attempts,
                                 float(msg_id),
@@ -689,12 +689,12 @@ class Bridge:
             disturbance = events[self._next_disturbance]
             self._next_disturbance += 1
             e0 = list(disturbance.e0) + [0.0] * (7 - len(disturbance.e0))
-            if self.config.sim_disturbances:
+            if self.config.simulator.disturbances:
                 out.append(
                     self._encode(
                         self._encoder.command_long_encode(
-                            self.config.target_system,
-                            self.config.target_component,
+                            self.config.link.target_system,
+                            self.config.link.target_component,
                             mavlink.MAV_CMD_USER_1,
                             0,
                             *[float(v) for v in e0[:7]],
@@ -773,7 +773,7 @@ class Bridge:
             if self._engaged:
                 self._engaged = False
                 self.counters.failsafes += 1
-                action = "trim" if cfg.output == "hil" else "override released"
+                action = "trim" if cfg.output.kind == "hil" else "override released"
                 self._event(tick_mono_ns, LEVEL_ERROR, "failsafe", f"failsafe at t = {flight_time_s:.3f} s: {reason}; {action}")
             elif reason != self._health_reason:
                 self._event(tick_mono_ns, LEVEL_DEBUG, "waiting", f"not engaged: {reason}")
@@ -793,7 +793,7 @@ class Bridge:
         elevator_norm = normalised(elevator, elevator_signal.min, elevator_signal.max)
         elevator_pwm: int | None = None
         throttle_pwm: int | None = None
-        if cfg.output == "hil":
+        if cfg.output.kind == "hil":
             time_usec = self._sim_time_us if self._sim_time_us is not None else int(round(flight_time_s * 1e6))
             packets.append(
                 self._encode_fields(
@@ -801,11 +801,11 @@ class Bridge:
                     time_usec,
                     hil_controls(elevator_norm, throttle),
                     mavlink.MAV_MODE_FLAG_SAFETY_ARMED if engaged else 0,
-                    HIL_FLAG_LOCKSTEP if cfg.lockstep else 0,
+                    HIL_FLAG_LOCKSTEP if cfg.timing.lockstep else 0,
                 )
             )
         else:
-            rc = cfg.rc
+            rc = cfg.output.rc
             if engaged:
                 elevator_pwm = pwm_us(elevator_norm, rc.elevator)
                 throttle_pwm = pwm_us(throttle_normalised(throttle), rc.throttle)
@@ -813,12 +813,12 @@ class Bridge:
             else:
                 elevator_pwm = throttle_pwm = 0
                 values = {rc.elevator.channel: release_value(rc.elevator.channel), rc.throttle.channel: release_value(rc.throttle.channel)}
-            if cfg.wing_leveller.enabled:
+            if cfg.output.wing_leveller.enabled:
                 values[rc.aileron.channel] = self._aileron_pwm(engaged)
             packets.append(
                 self._encode(
                     self._encoder.rc_channels_override_encode(
-                        cfg.target_system, cfg.target_component, *rc_override_channels(values)
+                        cfg.link.target_system, cfg.link.target_component, *rc_override_channels(values)
                     )
                 )
             )
@@ -868,7 +868,7 @@ class Bridge:
                 {
                     **tick_fields,
                     "engaged": engaged,
-                    "output": cfg.output,
+                    "output": cfg.output.kind,
                     "elevator_rad": elevator,
                     "throttle_norm": throttle,
                     "elevator_norm": elevator_norm,
@@ -896,10 +896,10 @@ class Bridge:
         )
 
     def _aileron_pwm(self, engaged: bool) -> int:
-        channel = self.config.rc.aileron
+        channel = self.config.output.rc.aileron
         if not engaged or self._roll is None:
             return release_value(channel.channel)
-        leveller = self.config.wing_leveller
+        leveller = self.config.output.wing_leveller
         roll, rate = self._roll
         norm = -(leveller.kp_per_rad * roll + leveller.kd_per_rad_s * rate)
         norm = max(-leveller.limit_norm, min(leveller.limit_norm, norm))
@@ -912,7 +912,7 @@ class Bridge:
         cfg = self.config
         packets: list[bytes] = []
         elevator, throttle = self._trim_command
-        if cfg.output == "hil":
+        if cfg.output.kind == "hil":
             signal = self._outputs[0]
             time_usec = self._sim_time_us if self._sim_time_us is not None else 0
             packets.append(
@@ -921,25 +921,25 @@ class Bridge:
                         time_usec,
                         hil_controls(normalised(elevator, signal.min, signal.max), throttle),
                         0,
-                        HIL_FLAG_LOCKSTEP if cfg.lockstep else 0,
+                        HIL_FLAG_LOCKSTEP if cfg.timing.lockstep else 0,
                     )
                 )
             )
         else:
-            rc = cfg.rc
+            rc = cfg.output.rc
             channels = [rc.elevator.channel, rc.throttle.channel]
-            if cfg.wing_leveller.enabled:
+            if cfg.output.wing_leveller.enabled:
                 channels.append(rc.aileron.channel)
             packets.append(
                 self._encode(
                     self._encoder.rc_channels_override_encode(
-                        cfg.target_system,
-                        cfg.target_component,
+                        cfg.link.target_system,
+                        cfg.link.target_component,
                         *rc_override_channels({n: release_value(n) for n in channels}),
                     )
                 )
             )
-        action = "trim commanded" if cfg.output == "hil" else "override released"
+        action = "trim commanded" if cfg.output.kind == "hil" else "override released"
         self._event(mono_ns, LEVEL_INFO, "stop", f"stopped ({reason}); {action}")
         records = _built(self._pending)
         self._pending = []

@@ -173,14 +173,14 @@ def open_flight_link(
 
 
 def open_config_link(config: Any, *, signing: Any = None) -> Any:
-    """:func:`open_flight_link` to ``config.connect`` with the identity and reconnect bound of a
+    """:func:`open_flight_link` to ``config.link.connect`` with the identity and reconnect bound of a
     :class:`autopilot.config.FlyConfig`: the one way ``autopilot fly`` and ``autopilot check`` open it."""
     return open_flight_link(
-        config.connect,
-        source_system=config.source_system,
-        source_component=config.source_component,
+        config.link.connect,
+        source_system=config.link.source_system,
+        source_component=config.link.source_component,
         signing=signing,
-        reconnect_max_s=config.reconnect_max_s,
+        reconnect_max_s=config.link.reconnect_max_s,
     )
 
 

@@ -63,9 +63,9 @@ def verify_controller_pin(sha256: str, pinned: str | None, *, source: str) -> No
 
 def needed_messages(config: FlyConfig) -> dict[str, float]:
     """Telemetry the loop flies on, with the rate it asks for (the loop rate), Hz."""
-    if config.measurement == "hil_state":
-        return {"HIL_STATE_QUATERNION": config.rate_hz}
-    return {"VFR_HUD": config.rate_hz, "ATTITUDE": config.rate_hz}
+    if config.link.measurement == "hil_state":
+        return {"HIL_STATE_QUATERNION": config.timing.rate_hz}
+    return {"VFR_HUD": config.timing.rate_hz, "ATTITUDE": config.timing.rate_hz}
 
 
 def check_files(config: FlyConfig, *, passphrase: str | None = None) -> tuple[list[Check], Any]:
@@ -104,32 +104,32 @@ def check_files(config: FlyConfig, *, passphrase: str | None = None) -> tuple[li
     if controller is not None and scenario is not None:
         try:
             Bridge(controller, scenario, config)
-            checks.append(Check(OK, "loop", f"{config.output} output at {config.rate_hz:g} Hz, measurement {config.measurement}"))
+            checks.append(Check(OK, "loop", f"{config.output.kind} output at {config.timing.rate_hz:g} Hz, measurement {config.link.measurement}"))
         except AutopilotError as exc:
             checks.append(Check(FAIL, "loop", str(exc)))
     signing = None
     try:
         signing, warning = signing_config(
-            key_file=config.signing_key, passphrase=passphrase, link_id=config.signing_link_id
+            key_file=config.link.signing_key, passphrase=passphrase, link_id=config.link.signing_link_id
         )
         if signing is None:
             checks.append(Check(WARN, "signing", "off: anyone who can reach the link can command through it"))
         else:
-            where = config.signing_key or "passphrase"
-            checks.append(Check(WARN if warning else OK, "signing", warning or f"key from {where}, link id {config.signing_link_id}"))
+            where = config.link.signing_key or "passphrase"
+            checks.append(Check(WARN if warning else OK, "signing", warning or f"key from {where}, link id {config.link.signing_link_id}"))
     except ConfigError as exc:
         checks.append(Check(FAIL, "signing", str(exc)))
-    if config.connect is None:
+    if config.link.connect is None:
         checks.append(Check(WARN, "link", "no connect set: `autopilot fly` would start the built-in simulator"))
     else:
         try:
-            check_url(config.connect)
-            exposure = link_exposure(config.connect, allow_remote=config.allow_remote)
-            checks.append(Check(WARN if exposure else OK, "link", exposure or f"{config.connect} (loopback or serial)"))
+            check_url(config.link.connect)
+            exposure = link_exposure(config.link.connect, allow_remote=config.link.allow_remote)
+            checks.append(Check(WARN if exposure else OK, "link", exposure or f"{config.link.connect} (loopback or serial)"))
         except AutopilotError as exc:
             checks.append(Check(FAIL, "link", str(exc)))
     checks.append(realtime_check(config))
-    if not config.lockstep:
+    if not config.timing.lockstep:
         level, text = preemption_note()
         checks.append(Check(WARN if level >= LEVEL_WARNING else OK, "kernel preemption", text))
     return checks, signing
@@ -144,7 +144,7 @@ def realtime_check(config: FlyConfig) -> Check:
     limits are what is probed: a service started by systemd has the unit's
     (``LimitRTPRIO``, ``LimitMEMLOCK``), so check as the service runs.
     """
-    if config.lockstep:
+    if config.timing.lockstep:
         return Check(OK, "realtime", "lockstep: the simulator is the clock, no real-time settings taken")
     try:
         state = probe_realtime(realtime_request(config))
@@ -198,7 +198,7 @@ def measure_link(
     clock: Callable[[], float] = time.monotonic,
 ) -> LinkMeasurement:
     """Listen for ``listen_s`` seconds, counting the vehicle's messages; send only a HEARTBEAT each second."""
-    encoder = mavlink.MAVLink(None, srcSystem=config.source_system, srcComponent=config.source_component)
+    encoder = mavlink.MAVLink(None, srcSystem=config.link.source_system, srcComponent=config.link.source_component)
     parser = mavlink.MAVLink(None)
     parser.robust_parsing = True
     counts: Counter[str] = Counter()
@@ -228,7 +228,7 @@ def measure_link(
             for msg in parser.parse_buffer(data) or ():
                 if msg.get_msgId() < 0:
                     continue
-                if msg.get_srcSystem() != config.target_system or msg.get_srcComponent() != config.target_component:
+                if msg.get_srcSystem() != config.link.target_system or msg.get_srcComponent() != config.link.target_component:
                     others.add(msg.get_srcSystem())
                     continue
                 if first is None:
@@ -246,26 +246,26 @@ def link_checks(measurement: LinkMeasurement, config: FlyConfig, *, signed: bool
     """Judge a measurement: heartbeats never further apart than the bridge's timeout, each needed
     message at a rate the loop can fly on."""
     checks = []
-    who = f"system {config.target_system} component {config.target_component}"
+    who = f"system {config.link.target_system} component {config.link.target_component}"
     if not measurement.heartbeat_s:
         others = f"; heard systems {sorted(measurement.other_systems)}" if measurement.other_systems else ""
         hint = "; with signing on, a vehicle holding another key neither answers nor is accepted" if signed else ""
         checks.append(Check(FAIL, "heartbeat", f"none from {who} in {measurement.listened_s:.1f} s{others}{hint}"))
         return checks
     gap = measurement.longest_heartbeat_gap_s()
-    status = OK if gap <= config.heartbeat_timeout_s else FAIL
+    status = OK if gap <= config.link.heartbeat_timeout_s else FAIL
     checks.append(
         Check(
             status,
             "heartbeat",
             f"{who}: {len(measurement.heartbeat_s)} in {measurement.listened_s:.1f} s, longest gap {gap:.2f} s "
-            f"(heartbeat_timeout_s {config.heartbeat_timeout_s:g})",
+            f"(heartbeat_timeout_s {config.link.heartbeat_timeout_s:g})",
         )
     )
-    if config.lockstep:
+    if config.timing.lockstep:
         checks.append(Check(WARN, "telemetry", "lockstep: the simulator sends a frame only after each command; rates not measured"))
         return checks
-    floor_hz = config.rate_hz / config.telemetry_timeout_ticks
+    floor_hz = config.timing.rate_hz / config.link.telemetry_timeout_ticks
     for name, wanted_hz in needed_messages(config).items():
         rate = measurement.rate_hz(name)
         if rate < floor_hz:

@@ -237,7 +237,7 @@ class FlightResult:
 
 
 def _hello_encoder(bridge: Bridge) -> Any:
-    return mavlink.MAVLink(None, srcSystem=bridge.config.source_system, srcComponent=bridge.config.source_component)
+    return mavlink.MAVLink(None, srcSystem=bridge.config.link.source_system, srcComponent=bridge.config.link.source_component)
 
 
 class _Io:
@@ -318,7 +318,7 @@ def wait_for_vehicle(io: _Io, timeout_s: float, stop: StopFlag | None = None) ->
         now = io.clock()
         if now - start > timeout_s * _NS_PER_S:
             raise LinkError(
-                f"no HEARTBEAT from vehicle system {cfg.target_system} component {cfg.target_component} on "
+                f"no HEARTBEAT from vehicle system {cfg.link.target_system} component {cfg.link.target_component} on "
                 f"{getattr(io.link, 'url', 'the link')} within {timeout_s:g} s (heartbeat_wait_s); "
                 f"packets from other systems: {io.bridge.counters.other_system}"
             )
@@ -379,15 +379,15 @@ def fly(
     stop = StopFlag() if stop is None else stop
     io = _Io(bridge, link, recorder, clock)
     cfg = bridge.config
-    series = FlightSeries(min(math.ceil(duration_s * cfg.rate_hz) + 2, max_series_ticks))
+    series = FlightSeries(min(math.ceil(duration_s * cfg.timing.rate_hz) + 2, max_series_ticks))
     ended = "duration"
     wall_start = clock()
     state: dict[str, Any] = {"ticks": 0, "overruns": 0, "flight_time_s": 0.0, "aligned_at_tick": None, "alignments": 0}
     try:
-        wait_for_vehicle(io, cfg.heartbeat_wait_s, stop)
+        wait_for_vehicle(io, cfg.link.heartbeat_wait_s, stop)
         wall_start = clock()
         with io.collector:
-            if cfg.lockstep:
+            if cfg.timing.lockstep:
                 _lockstep_loop(io, series, state, duration_s, stop, on_tick)
             else:
                 _realtime_loop(io, series, state, duration_s, stop, on_tick)
@@ -420,7 +420,7 @@ def fly(
         achieved_rate_hz=rate,
         ended=ended,
         series=series,
-        lockstep=cfg.lockstep,
+        lockstep=cfg.timing.lockstep,
         aligned_at_tick=aligned,
         alignments=state["alignments"],
     )
@@ -467,7 +467,7 @@ class _TelemetryPacing:
         self.window_start = 0
         self.fresh: int | None = None  # the arrival that let the tick run early (poll), else None
         self.flight_time_s = 0.0
-        warming = self.config.tick_on_telemetry and self.config.warm_tick_path
+        warming = self.config.timing.tick_on_telemetry and self.config.timing.warm_tick_path
         self.understudy = io.bridge.understudy() if warming else None
         self.rehearsals = 0
 
@@ -519,7 +519,7 @@ class _TelemetryPacing:
             state["alignments"] = aligner.alignments
             if not aligner.reason:
                 deadlines.window_ns = min(aligner.window_ns, round(SPIN_MAX_PERIOD_SHARE * deadlines.period_ns))
-                self.early_ok = self.config.tick_on_telemetry
+                self.early_ok = self.config.timing.tick_on_telemetry
                 deadlines.poll_stop_ns = 0 if self.early_ok else POLL_STOP_NS
             self.note(LEVEL_INFO if delay_ns or not aligner.reason else LEVEL_WARNING, aligner.describe())
         elif aligner.realigning and deadlines.window_ns:
@@ -550,8 +550,8 @@ def _realtime_loop(
         for level, message in realtime.messages():
             note(level, message)
         deadlines = loop_deadlines(cfg, clock)
-        deadlines.start(clock() + cfg.period_ns)
-        pacing = _TelemetryPacing(io, deadlines, note) if cfg.align_to_telemetry else None
+        deadlines.start(clock() + cfg.timing.period_ns)
+        pacing = _TelemetryPacing(io, deadlines, note) if cfg.timing.align_to_telemetry else None
 
         def read_only() -> bool:  # read while spinning; the tick waits for its deadline
             io.read_one()
@@ -608,7 +608,7 @@ def _lockstep_loop(
     clock = io.clock
     handled = 0
     first_us: int | None = None
-    silent_limit_ns = round(5 * cfg.lockstep_timeout_s * _NS_PER_S)
+    silent_limit_ns = round(5 * cfg.timing.lockstep_timeout_s * _NS_PER_S)
     last_frame_ns = clock()
     warned = False
     spin_ns = round(LOCKSTEP_SPIN_S * _NS_PER_S)
@@ -619,13 +619,13 @@ def _lockstep_loop(
             now = clock()
             if bridge.frames == handled:
                 waited = now - last_frame_ns
-                if waited > cfg.lockstep_timeout_s * _NS_PER_S and not warned:
+                if waited > cfg.timing.lockstep_timeout_s * _NS_PER_S and not warned:
                     warned = True
                     io.recorder.record("/events", now, _log_event(now, 3, "lockstep", "no simulator frame for "
-                                                                 f"{cfg.lockstep_timeout_s:g} s; waiting"))
+                                                                 f"{cfg.timing.lockstep_timeout_s:g} s; waiting"))
                 if waited > silent_limit_ns:
                     raise LinkError(
-                        f"lockstep: no HIL_STATE_QUATERNION frame from system {cfg.target_system} for "
+                        f"lockstep: no HIL_STATE_QUATERNION frame from system {cfg.link.target_system} for "
                         f"{waited / 1e9:.1f} s (5 x lockstep_timeout_s)"
                     )
                 continue

@@ -45,14 +45,22 @@ import struct
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from enum import StrEnum
 from pathlib import Path
 from typing import Any
 
 from autopilot.errors import AutopilotError
 
-#: ``sched_policy`` values: ``auto`` takes SCHED_FIFO when permitted (a warning otherwise),
-#: ``fifo`` requires it, ``other`` never takes it.
-SCHED_POLICIES = ("auto", "fifo", "other")
+class SchedPolicy(StrEnum):
+    """The loop thread's ``sched_policy``: ``auto`` takes SCHED_FIFO when permitted (a warning otherwise),
+    ``fifo`` requires it, ``other`` never takes it."""
+
+    AUTO = "auto"
+    FIFO = "fifo"
+    OTHER = "other"
+
+
+SCHED_POLICIES = tuple(p.value for p in SchedPolicy)
 
 #: The learned spin margin never exceeds this share of the period (:func:`loop_deadlines`).
 SPIN_MAX_PERIOD_SHARE = 0.2
@@ -475,10 +483,10 @@ ALIGN_GUARD_ON_TELEMETRY_NS = 250_000
 def telemetry_aligner(config: Any) -> PhaseAligner:
     """The :class:`PhaseAligner` of a ``FlyConfig``: settle 1 s (the stream at the loop rate), then 0.5 s of samples;
     aligned again after a quarter second (at least 8 samples) of telemetry off its phase."""
-    rate = config.rate_hz
-    guard_ns = ALIGN_GUARD_ON_TELEMETRY_NS if config.tick_on_telemetry else ALIGN_GUARD_NS
+    rate = config.timing.rate_hz
+    guard_ns = ALIGN_GUARD_ON_TELEMETRY_NS if config.timing.tick_on_telemetry else ALIGN_GUARD_NS
     return PhaseAligner(
-        config.period_ns,
+        config.timing.period_ns,
         settle_ticks=round(rate),
         samples=max(16, round(rate / 2)),
         guard_ns=guard_ns,
@@ -496,21 +504,6 @@ def split_cpus_for_simulator(allowed: set[int] | frozenset[int]) -> tuple[int, t
     if len(cpus) < 2:
         return None
     return cpus[-1], tuple(cpus[:-1])
-
-
-def enable_sched_fifo(priority: int) -> None:
-    """Run the calling thread, and the threads it starts later, under SCHED_FIFO at ``priority``.
-
-    Needs CAP_SYS_NICE, root, or an RLIMIT_RTPRIO of at least ``priority``.
-    """
-    if not hasattr(os, "sched_setscheduler"):
-        raise AutopilotError("sched_fifo: this platform has no sched_setscheduler")
-    try:
-        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
-    except PermissionError as exc:
-        raise AutopilotError(
-            f"sched_fifo: not permitted (priority {priority}); run as root or with CAP_SYS_NICE, or turn it off"
-        ) from exc
 
 
 # ------------------------------------------------------------------ the loop thread's settings
@@ -833,11 +826,10 @@ def probe_realtime(request: RealtimeRequest) -> RealtimeThread:
 
 
 def realtime_request(config: Any) -> RealtimeRequest:
-    """The :class:`RealtimeRequest` of a ``FlyConfig`` (``sched_fifo = true`` means ``fifo``)."""
-    policy = "fifo" if config.sched_fifo else config.sched_policy
+    """The :class:`RealtimeRequest` of a ``FlyConfig``."""
     return RealtimeRequest(
-        policy, config.sched_priority, config.lock_memory, config.cpu_affinity,
-        cpu_dma_latency_us=config.cpu_dma_latency_us,
+        config.timing.sched_policy, config.timing.sched_priority, config.timing.lock_memory, config.timing.cpu_affinity,
+        cpu_dma_latency_us=config.timing.cpu_dma_latency_us,
     )
 
 
@@ -847,9 +839,9 @@ def loop_deadlines(config: Any, clock: Callable[[], int] = time.monotonic_ns) ->
     The learned margin is at most ``spin_max_us`` and a fifth of the period
     (:data:`SPIN_MAX_PERIOD_SHARE`), at least 50 µs (or that cap if lower).
     """
-    spin_ns = round(config.spin_us * 1000)
+    spin_ns = round(config.timing.spin_us * 1000)
     margin = None
-    if config.spin_adaptive:
-        max_ns = min(round(config.spin_max_us * 1000), round(SPIN_MAX_PERIOD_SHARE * config.period_ns))
+    if config.timing.spin_adaptive:
+        max_ns = min(round(config.timing.spin_max_us * 1000), round(SPIN_MAX_PERIOD_SHARE * config.timing.period_ns))
         margin = SpinMargin(initial_ns=spin_ns, max_ns=max_ns, min_ns=min(50_000, max_ns))
-    return DeadlineClock(config.period_ns, spin_ns=spin_ns, margin=margin, clock=clock)
+    return DeadlineClock(config.timing.period_ns, spin_ns=spin_ns, margin=margin, clock=clock)

@@ -182,7 +182,7 @@ def summarize(result: FlightResult, controller: Any, scenario: Scenario, bridge:
     arrays = flight_arrays(result)
     if len(result.series.flight_time_s) == 0:
         return {"ticks": 0, "ended": result.ended}
-    y_pred, note = predicted(controller, scenario, result, disturbances_sent=bridge.config.sim_disturbances)
+    y_pred, note = predicted(controller, scenario, result, disturbances_sent=bridge.config.simulator.disturbances)
     summary = analyze_arrays(arrays, predicted=y_pred)
     summary["steps"] = windowed_steps(arrays, scenario, y_pred)
     coupling(arrays, summary["steps"], controller=controller, predicted_y=y_pred)

@@ -188,7 +188,7 @@ def synthesize_hour(path: Path, *, rate_hz: float = 100.0, seconds: float = 3600
     from design.pipeline import design_controller
 
     document = controller_document(design_controller(read_aircraft_file(ROOT / "design" / "aircraft" / "paper.toml"), rate_hz=rate_hz))
-    config = config_from_mapping({"rate_hz": rate_hz, "lockstep": True, "sim_disturbances": True})
+    config = config_from_mapping({"timing": {"rate_hz": rate_hz, "lockstep": True}, "simulator": {"disturbances": True}})
     out = RecordBuilder()
     Header(profile="", library="bench_logs").write(out)
     Metadata(name=ch.METADATA_RUN, metadata={"run_clock_wall_ns": str(_WALL0), "run_clock_mono_ns": str(_MONO0), "aircraft": "paper"}).write(out)

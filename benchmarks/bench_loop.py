@@ -70,7 +70,7 @@ if str(ROOT) not in sys.path:
 os.environ.setdefault("XDG_CONFIG_HOME", tempfile.mkdtemp(prefix="bench-loop-config-"))
 
 from autopilot.bridge import Bridge  # noqa: E402
-from autopilot.config import FlyConfig  # noqa: E402
+from autopilot.config import FlyConfig, LinkConfig, TimingConfig  # noqa: E402
 from autopilot.link import MavlinkLink  # noqa: E402
 from autopilot.recording import NullRecorder  # noqa: E402
 from autopilot.runner import fly, wait_for_vehicle  # noqa: E402
@@ -187,8 +187,8 @@ def run_this_loop(
 ) -> dict[str, float]:
     scenario = parse_scenario_toml(HOLD, source="hold")
     config = FlyConfig(
-        rate_hz=rate_hz, heartbeat_wait_s=30.0, sched_policy=sched_policy, cpu_dma_latency_us=cpu_dma_latency_us,
-        cpu_affinity=_loop_cpus(), tick_on_telemetry=tick_on_telemetry,
+        timing=TimingConfig(rate_hz=rate_hz, sched_policy=sched_policy, cpu_dma_latency_us=cpu_dma_latency_us, cpu_affinity=_loop_cpus(), tick_on_telemetry=tick_on_telemetry),
+        link=LinkConfig(heartbeat_wait_s=30.0),
     )
     tick_cpu = _TickCpu()
     with run_simulator_process(_sim(rate_hz, lockstep=False)) as sim:
@@ -224,7 +224,7 @@ def run_this_loop(
 
 def run_naive_loop(controller, rate_hz: float, duration_s: float) -> dict[str, float]:
     scenario = parse_scenario_toml(HOLD, source="hold")
-    config = FlyConfig(rate_hz=rate_hz, heartbeat_wait_s=30.0)
+    config = FlyConfig(timing=TimingConfig(rate_hz=rate_hz), link=LinkConfig(heartbeat_wait_s=30.0))
     period_s = 1.0 / rate_hz
     with run_simulator_process(_sim(rate_hz, lockstep=False)) as sim:
         _pin_sim(sim)
@@ -233,7 +233,7 @@ def run_naive_loop(controller, rate_hz: float, duration_s: float) -> dict[str, f
         bridge = Bridge(controller, scenario, config)
         with MavlinkLink(sim.connect_url) as link:
             io = _Io(bridge, link, NullRecorder(), time.monotonic_ns)
-            wait_for_vehicle(io, config.heartbeat_wait_s)
+            wait_for_vehicle(io, config.link.heartbeat_wait_s)
             lateness, ticks, t2c = [], [], []
             tick_cpu = _TickCpu()
             start = time.monotonic_ns()
@@ -300,7 +300,7 @@ def run_lockstep(controller, controller_text: str, rate_hz: float, flight_s: flo
         f"name = 'steps'\nduration_s = {flight_s}\n[[airspeed_m_s]]\nkind = 'step'\nat_s = 1.0\ndelta = 0.5\n",
         source="steps",
     )
-    config = FlyConfig(rate_hz=rate_hz, lockstep=True, heartbeat_wait_s=30.0)
+    config = FlyConfig(timing=TimingConfig(rate_hz=rate_hz, lockstep=True), link=LinkConfig(heartbeat_wait_s=30.0))
     if _placement() is not None:
         os.sched_setaffinity(0, set(_loop_cpus()))  # the runner applies cpu_affinity in real time only
     with tempfile.TemporaryDirectory() as folder, run_simulator_process(_sim(rate_hz, lockstep=True)) as sim:

@@ -78,12 +78,12 @@ def _disturbances(run: Run, controller: Any, t_s: np.ndarray) -> tuple[np.ndarra
 
     try:
         scenario = parse_scenario_toml(scenario_att.data.decode("utf-8"), source=f"{run.path}:{ATTACHMENT_SCENARIO}")
-        config = parse_config_toml(config_att.data.decode("utf-8"), source=f"{run.path}:{ATTACHMENT_CONFIG}")
+        config = parse_config_toml(config_att.data.decode("utf-8"), source=f"{run.path}:{ATTACHMENT_CONFIG}", legacy=True)
     except (AutopilotError, UnicodeDecodeError) as exc:
         return None, f"; no disturbances predicted (scenario or config attachment not usable: {exc})"
     if not scenario.disturbances:
         return None, ""
-    if not config.sim_disturbances:
+    if not config.simulator.disturbances:
         return None, "; the scenario's disturbances were not sent (sim_disturbances off)"
     impulses = [(d.at_s, d.e0) for d in scenario.disturbances]
     return impulse_output_disturbance(controller, impulses, t_s), ", impulse disturbances through the design's t_i/psi_i"

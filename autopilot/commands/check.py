@@ -49,10 +49,12 @@ def _config(args: argparse.Namespace) -> Any:
         raise ConfigError(f"{args.config}: not valid TOML: {exc}") from exc
     config = config_from_mapping(data, source=str(args.config))
     return config.with_overrides(
-        connect=args.connect,
-        allow_remote=args.allow_remote,
-        signing_key=args.signing_key,
-        signing_link_id=args.signing_link_id,
+        link={
+            "connect": args.connect,
+            "allow_remote": args.allow_remote,
+            "signing_key": args.signing_key,
+            "signing_link_id": args.signing_link_id,
+        }
     )
 
 
@@ -67,8 +69,8 @@ def run(args: argparse.Namespace) -> int:
     print(f"Checking {args.config}")
     checks, signing = check_files(config, passphrase=args.signing_passphrase)
     _print(checks)
-    if config.connect is not None and not args.no_link and not any(c.status == FAIL and c.name in ("link", "signing") for c in checks):
-        print(f"Listening to {config.connect} for {args.listen_s:g} s (sending only HEARTBEAT)")
+    if config.link.connect is not None and not args.no_link and not any(c.status == FAIL and c.name in ("link", "signing") for c in checks):
+        print(f"Listening to {config.link.connect} for {args.listen_s:g} s (sending only HEARTBEAT)")
         try:
             with open_config_link(config, signing=signing) as link:
                 measurement = measure_link(link, config, listen_s=args.listen_s)

@@ -26,6 +26,23 @@ HELP = "Fly the controller against a MAVLink vehicle (default: the built-in simu
 
 _PROGRESS_PERIOD_NS = 250_000_000
 
+#: The flags that set a key of a config group (the flag's ``dest`` -> ``group.key``).
+_FLAG_KEYS = {
+    "connect": "link.connect",
+    "source_system": "link.source_system",
+    "target_system": "link.target_system",
+    "signing_key": "link.signing_key",
+    "signing_link_id": "link.signing_link_id",
+    "allow_remote": "link.allow_remote",
+    "rate_hz": "timing.rate_hz",
+    "lockstep": "timing.lockstep",
+    "output": "output.kind",
+    "log": "logging.run_log",
+    "sim_turbulence": "simulator.turbulence",
+    "sim_noise": "simulator.noise",
+    "sim_seed": "simulator.seed",
+}
+
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--config", type=Path, metavar="FILE", help="TOML file with any fly option (the flags win)")
@@ -74,7 +91,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=None,
         help="rc-override only: auxiliary roll hold on the aileron channel (not part of the paper's design)",
     )
-    parser.add_argument("--sched-fifo", dest="sched_fifo", action="store_true", default=None, help="run under SCHED_FIFO (needs root)")
+    parser.add_argument(
+        "--sched-fifo", dest="sched_fifo", action="store_true", default=None,
+        help='the loop thread requires SCHED_FIFO, refusing to fly without it (= [timing] sched_policy = "fifo")',
+    )
     parser.add_argument(
         "--sim-turbulence",
         dest="sim_turbulence",
@@ -102,11 +122,11 @@ def effective_config(args: argparse.Namespace) -> Any:
     import tomllib
     from dataclasses import replace
 
-    from autopilot.config import FlyConfig, config_from_mapping
+    from autopilot.config import GROUPS, FlyConfig, config_from_mapping
     from autopilot.errors import ConfigError
 
     config = FlyConfig()
-    file_keys: set[str] = set()
+    file_lockstep = False
     if args.config is not None:
         try:
             data = tomllib.loads(Path(args.config).read_text(encoding="utf-8"))
@@ -115,22 +135,22 @@ def effective_config(args: argparse.Namespace) -> Any:
         except tomllib.TOMLDecodeError as exc:
             raise ConfigError(f"{args.config}: not valid TOML: {exc}") from exc
         config = config_from_mapping(data, source=str(args.config))
-        file_keys = set(data)
-    flags = {
-        key: getattr(args, key)
-        for key in (
-            "connect", "controller", "aircraft", "scenario", "log", "rate_hz", "output", "lockstep",
-            "duration_s", "source_system", "target_system", "sched_fifo", "sim_turbulence", "sim_noise", "sim_seed",
-            "signing_key", "signing_link_id", "allow_remote",
-        )
-    }
-    config = config.with_overrides(**flags)
+        file_lockstep = "lockstep" in data.get("timing", {})
+    groups: dict[str, dict[str, Any]] = {name: {} for name in GROUPS}
+    for flag, path in _FLAG_KEYS.items():
+        group, _, key = path.rpartition(".")
+        groups[group][key] = getattr(args, flag)
+    if args.sched_fifo:
+        groups["timing"]["sched_policy"] = "fifo"
     if args.wing_leveller:
-        config = config.with_overrides(wing_leveller=replace(config.wing_leveller, enabled=True))
-    if config.connect is None:
-        builtin: dict[str, Any] = {"sim_disturbances": True}
-        if args.lockstep is None and "lockstep" not in file_keys:
-            builtin["lockstep"] = True
+        groups["output"]["wing_leveller"] = replace(config.output.wing_leveller, enabled=True)
+    config = config.with_overrides(
+        controller=args.controller, aircraft=args.aircraft, scenario=args.scenario, duration_s=args.duration_s, **groups
+    )
+    if config.link.connect is None:
+        builtin: dict[str, Any] = {"simulator": {"disturbances": True}}
+        if args.lockstep is None and not file_lockstep:
+            builtin["timing"] = {"lockstep": True}
         config = config.with_overrides(**builtin)
     return config
 
@@ -149,7 +169,7 @@ def _controller(config: Any) -> tuple[Any, str, str | None, str]:
     try:
         aircraft_text = Path(aircraft_path).read_text(encoding="utf-8")
     except OSError as exc:
-        if config.controller is None or config.connect is None:
+        if config.controller is None or config.link.connect is None:
             raise DesignError(f"cannot read aircraft file {aircraft_path!r}: {exc.strerror}") from exc
     if config.controller is not None:
         try:
@@ -159,7 +179,7 @@ def _controller(config: Any) -> tuple[Any, str, str | None, str]:
         return parse_controller_document(text, source=config.controller), text, aircraft_text, aircraft_path
     assert aircraft_text is not None
     aircraft = parse_aircraft(aircraft_text, source=aircraft_path)
-    document = controller_document(design_controller(aircraft, rate_hz=config.rate_hz))
+    document = controller_document(design_controller(aircraft, rate_hz=config.timing.rate_hz))
     text = json.dumps(document, sort_keys=True, indent=2) + "\n"
     return parse_controller_document(text, source=f"designed from {aircraft_path}"), text, aircraft_text, aircraft_path
 
@@ -172,7 +192,7 @@ def _place_simulator(pid: int, config: Any) -> tuple[int, tuple[int, ...]] | Non
     """
     from autopilot.scheduler import split_cpus_for_simulator
 
-    if config.lockstep or config.cpu_affinity is not None or not hasattr(os, "sched_setaffinity"):
+    if config.timing.lockstep or config.timing.cpu_affinity is not None or not hasattr(os, "sched_setaffinity"):
         return None
     placement = split_cpus_for_simulator(os.sched_getaffinity(0))
     if placement is None:
@@ -189,17 +209,17 @@ def _sim_config(config: Any, aircraft_path: str) -> Any:
 
     from hil.sim import SimConfig
 
-    physics = math.ceil(500.0 / config.rate_hz) * config.rate_hz
+    physics = math.ceil(500.0 / config.timing.rate_hz) * config.timing.rate_hz
     return SimConfig(
         aircraft=aircraft_path,
-        lockstep=config.lockstep,
-        control_rate_hz=config.rate_hz,
+        lockstep=config.timing.lockstep,
+        control_rate_hz=config.timing.rate_hz,
         physics_rate_hz=physics,
-        turbulence=config.sim_turbulence,
-        sensor_noise=config.sim_noise,
-        seed=config.sim_seed,
-        rates_hz={"ATTITUDE": config.rate_hz, "VFR_HUD": config.rate_hz, "HIL_STATE_QUATERNION": config.rate_hz},
-        controller_sysid=config.source_system,
+        turbulence=config.simulator.turbulence,
+        sensor_noise=config.simulator.noise,
+        seed=config.simulator.seed,
+        rates_hz={"ATTITUDE": config.timing.rate_hz, "VFR_HUD": config.timing.rate_hz, "HIL_STATE_QUATERNION": config.timing.rate_hz},
+        controller_sysid=config.link.source_system,
     )
 
 
@@ -258,17 +278,17 @@ def _recorders(
 
     mcap = None
     sinks = []
-    if config.log != "none":
+    if config.logging.run_log != "none":
         from logs.recorder import McapRecorder
 
         mcap = McapRecorder.create(
-            config.log or "runs/",
+            config.logging.run_log or "runs/",
             aircraft_name=aircraft_name,
             metadata={"command_line": " ".join(sys.argv), "controller_sha256": controller.sha256},
             attachments=attachments,
         )
         sinks.append(mcap)
-    rerun_words = args.rerun if args.rerun is not None else (config.rerun.split() if config.rerun else None)
+    rerun_words = args.rerun if args.rerun is not None else (config.logging.rerun.split() if config.logging.rerun else None)
     if rerun_words is None and builtin and mcap is not None:
         rerun_words = ["save", str(mcap.path.with_suffix(".rrd"))]
     rerun = None
@@ -303,21 +323,25 @@ def run(args: argparse.Namespace) -> int:
     from autopilot.exposure import link_exposure
     from autopilot.deployment import verify_controller_pin
     from autopilot.link import check_url
-    from autopilot.signing import signing_config
     from autopilot.runner import StopFlag, fly
     from autopilot.scenario import default_scenario_path, read_scenario_file
-    from autopilot.scheduler import enable_sched_fifo
+    from autopilot.signing import signing_config
     from autopilot.summary import format_summary, summarize
-    from logs.channels import ATTACHMENT_AIRCRAFT, ATTACHMENT_CONFIG, ATTACHMENT_CONTROLLER, ATTACHMENT_SCENARIO
+    from logs.channels import (
+        ATTACHMENT_AIRCRAFT,
+        ATTACHMENT_CONFIG,
+        ATTACHMENT_CONTROLLER,
+        ATTACHMENT_SCENARIO,
+    )
 
     config = effective_config(args)
-    if config.connect is not None:
-        check_url(config.connect)
-        exposure = link_exposure(config.connect, allow_remote=config.allow_remote)
+    if config.link.connect is not None:
+        check_url(config.link.connect)
+        exposure = link_exposure(config.link.connect, allow_remote=config.link.allow_remote)
         if exposure is not None:
             print(exposure, file=sys.stderr)
     signing, key_warning = signing_config(
-        key_file=config.signing_key, passphrase=args.signing_passphrase, link_id=config.signing_link_id
+        key_file=config.link.signing_key, passphrase=args.signing_passphrase, link_id=config.link.signing_link_id
     )
     if key_warning is not None:
         print(f"WARNING: {key_warning}", file=sys.stderr)
@@ -325,22 +349,22 @@ def run(args: argparse.Namespace) -> int:
     scenario = read_scenario_file(scenario_path)
     controller, controller_text, aircraft_text, aircraft_path = _controller(config)
     verify_controller_pin(controller.sha256, config.controller_sha256, source=config.controller or "designed on the fly")
-    builtin = config.connect is None
+    builtin = config.link.connect is None
     Bridge(controller, scenario, config)  # refuse a bad combination before starting anything
     with contextlib.ExitStack() as stack:
         sim = None
         placement = None
         if builtin:
-            from hil.sim import run_simulator_process
-
             from dataclasses import replace
+
+            from hil.sim import run_simulator_process
 
             sim_config = replace(_sim_config(config, aircraft_path), signing=signing)
             sim = stack.enter_context(run_simulator_process(sim_config))
-            config = config.with_overrides(connect=sim.connect_url)
+            config = config.with_overrides(link={"connect": sim.connect_url})
             placement = _place_simulator(sim.pid, config)
             if placement is not None:
-                config = config.with_overrides(cpu_affinity=placement[1])
+                config = config.with_overrides(timing={"cpu_affinity": placement[1]})
         bridge = Bridge(controller, scenario, config)
         duration_s = config.duration_s if config.duration_s is not None else scenario.duration_s
         attachments = {
@@ -353,16 +377,14 @@ def run(args: argparse.Namespace) -> int:
         recorder, mcap, rerun, rrd = _recorders(
             config, args, controller, attachments, controller.aircraft_name, builtin=builtin
         )
-        if config.sched_fifo:
-            enable_sched_fifo(config.sched_priority)
-        clock = "lockstep (the simulator is the clock)" if config.lockstep else f"real time at {config.rate_hz:g} Hz"
-        where = f"built-in simulator ({aircraft_path}) at {config.connect}" if builtin else config.connect
-        print(f"Flying {scenario.name!r} for {duration_s:g} s against {where}, {clock}, output {config.output}.")
+        clock = "lockstep (the simulator is the clock)" if config.timing.lockstep else f"real time at {config.timing.rate_hz:g} Hz"
+        where = f"built-in simulator ({aircraft_path}) at {config.link.connect}" if builtin else config.link.connect
+        print(f"Flying {scenario.name!r} for {duration_s:g} s against {where}, {clock}, output {config.output.kind}.")
         print(f"Controller {controller.sha256[:12]} ({controller.aircraft_name}, {controller.rate_hz:g} Hz).")
         if sim is not None:
-            noise = "on" if config.sim_noise else "off"
+            noise = "on" if config.simulator.noise else "off"
             print(
-                f"Simulator: servo and engine lags on, turbulence {config.sim_turbulence}, sensor noise {noise} "
+                f"Simulator: servo and engine lags on, turbulence {config.simulator.turbulence}, sensor noise {noise} "
                 "(the design prediction in the summary has no lags and no limits)."
             )
             if placement is not None:

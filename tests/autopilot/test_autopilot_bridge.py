@@ -10,7 +10,17 @@ from numpy.testing import assert_allclose
 from pymavlink.dialects.v20 import common as mavlink
 
 from autopilot.bridge import Bridge
-from autopilot.config import FlyConfig, RcChannel, RcMapping, WingLeveller, parse_config_toml
+from autopilot.config import (
+    FlyConfig,
+    LinkConfig,
+    OutputConfig,
+    RcChannel,
+    RcMapping,
+    SimulatorConfig,
+    TimingConfig,
+    WingLeveller,
+    parse_config_toml,
+)
 from autopilot.errors import ConfigError
 from autopilot.scenario import parse_scenario_toml
 from design.discretize import zoh
@@ -68,7 +78,7 @@ def test_lockstep_loop_matches_the_design_prediction(paper, vehicle_encoder) -> 
     c = paper.controller
     scenario = _scenario()
     ticks = 1500
-    _, ys, outs, _ = _lockstep_flight(paper, scenario, ticks, FlyConfig(lockstep=True), vehicle_encoder)
+    _, ys, outs, _ = _lockstep_flight(paper, scenario, ticks, FlyConfig(timing=TimingConfig(lockstep=True)), vehicle_encoder)
     assert all(o.engaged for o in outs)
     t = np.arange(ticks) * c.dt_s
     r = np.array([scenario.offsets(tt) for tt in t]) / [201.0, 1.0]
@@ -80,7 +90,7 @@ def test_lockstep_loop_matches_the_design_prediction(paper, vehicle_encoder) -> 
 
 def test_replay_from_texts_is_bit_identical(paper, vehicle_encoder) -> None:
     # What replay does: a Bridge built from the attached texts, fed the same packets at the same instants.
-    config = FlyConfig(lockstep=True)
+    config = FlyConfig(timing=TimingConfig(lockstep=True))
     scenario = _scenario()
     bridge, _, outs, chunks = _lockstep_flight(paper, scenario, 300, config, vehicle_encoder)
     replay = Bridge.from_texts(paper.text, SCENARIO, config.to_toml())
@@ -95,8 +105,8 @@ def test_replay_from_texts_is_bit_identical(paper, vehicle_encoder) -> None:
         assert again.records == out.records
 
 
-def _realtime(paper, VehicleEncoder, **config):
-    return Bridge(paper.controller, _scenario(), FlyConfig(**config)), VehicleEncoder()
+def _realtime(paper, VehicleEncoder, **groups):
+    return Bridge(paper.controller, _scenario(), FlyConfig(**groups)), VehicleEncoder()
 
 
 def _feed(bridge, vehicle, now_ns, airspeed=201.0, pitch=0.04, heartbeat=False):
@@ -107,7 +117,7 @@ def _feed(bridge, vehicle, now_ns, airspeed=201.0, pitch=0.04, heartbeat=False):
 
 
 def test_stale_telemetry_trips_within_one_tick_and_resumes_bumplessly(paper, vehicle_encoder) -> None:
-    bridge, vehicle = _realtime(paper, vehicle_encoder, telemetry_timeout_ticks=4)
+    bridge, vehicle = _realtime(paper, vehicle_encoder, link=LinkConfig(telemetry_timeout_ticks=4))
     t = 0
     _feed(bridge, vehicle, t, heartbeat=True)
     outs = []
@@ -165,7 +175,7 @@ def test_other_systems_and_garbage_are_ignored_and_counted(paper, vehicle_encode
 
 
 def test_heartbeat_loss_fails_safe(paper, vehicle_encoder) -> None:
-    bridge, vehicle = _realtime(paper, vehicle_encoder, heartbeat_timeout_s=1.0)
+    bridge, vehicle = _realtime(paper, vehicle_encoder, link=LinkConfig(heartbeat_timeout_s=1.0))
     _feed(bridge, vehicle, 0, heartbeat=True)
     engaged = []
     for k in range(80):
@@ -194,7 +204,7 @@ def test_heartbeat_and_message_interval_requests(paper, vehicle_encoder, decode)
 
 def test_the_stream_requested_is_the_one_the_measurement_reads(paper, vehicle_encoder, decode) -> None:
     # measurement = "hil_state" reads HIL_STATE_QUATERNION: that is the stream to ask for at the loop rate
-    bridge, vehicle = _realtime(paper, vehicle_encoder, measurement="hil_state")
+    bridge, vehicle = _realtime(paper, vehicle_encoder, link=LinkConfig(measurement="hil_state"))
     bridge.tick(0, 0.0)
     _feed(bridge, vehicle, 10, heartbeat=True)
     requests = [m for m in decode(bridge.tick(PERIOD_NS, 0.02).packets) if m.get_type() == "COMMAND_LONG"]
@@ -220,7 +230,7 @@ def test_do_change_speed_moves_the_airspeed_setpoint_and_is_acked(paper, vehicle
 
 def test_rc_override_pwm_channels_and_release(paper, vehicle_encoder, decode) -> None:
     rc = RcMapping(elevator=RcChannel(channel=2, reversed=True), throttle=RcChannel(channel=3))
-    bridge, vehicle = _realtime(paper, vehicle_encoder, output="rc-override", rc=rc)
+    bridge, vehicle = _realtime(paper, vehicle_encoder, output=OutputConfig(kind="rc-override", rc=rc))
     _feed(bridge, vehicle, 0, heartbeat=True)
     out = bridge.tick(10, 0.0)
     (override,) = [m for m in decode(out.packets) if m.get_type() == "RC_CHANNELS_OVERRIDE"]
@@ -239,8 +249,8 @@ def test_rc_override_pwm_channels_and_release(paper, vehicle_encoder, decode) ->
 
 
 def test_wing_leveller_commands_opposite_roll(paper, vehicle_encoder, decode) -> None:
-    config = dict(output="rc-override", wing_leveller=WingLeveller(enabled=True, kp_per_rad=1.0, kd_per_rad_s=0.0))
-    bridge, vehicle = _realtime(paper, vehicle_encoder, **config)
+    leveller = WingLeveller(enabled=True, kp_per_rad=1.0, kd_per_rad_s=0.0)
+    bridge, vehicle = _realtime(paper, vehicle_encoder, output=OutputConfig(kind="rc-override", wing_leveller=leveller))
     bridge.on_packet(vehicle.heartbeat(), 0)
     bridge.on_packet(vehicle.vfr_hud(201.0), 0)
     bridge.on_packet(vehicle.attitude(0.04, 0, roll_rad=0.2), 0)
@@ -251,7 +261,7 @@ def test_wing_leveller_commands_opposite_roll(paper, vehicle_encoder, decode) ->
 def test_disturbance_sent_only_when_flying_the_builtin_simulator(paper, decode) -> None:
     text = SCENARIO + "\n[[disturbance]]\nat_s = 0.5\ne0 = [0.002, 0.01]\n"
     for enabled in (True, False):
-        bridge = Bridge(paper.controller, _scenario(text), FlyConfig(sim_disturbances=enabled))
+        bridge = Bridge(paper.controller, _scenario(text), FlyConfig(simulator=SimulatorConfig(disturbances=enabled)))
         sent = []
         for k in range(40):
             sent += decode(bridge.tick(k * PERIOD_NS, k * 0.02).packets)
@@ -265,19 +275,21 @@ def test_disturbance_sent_only_when_flying_the_builtin_simulator(paper, decode) 
 
 def test_controller_rate_must_match_the_loop_rate(paper) -> None:
     with pytest.raises(ConfigError, match="rate_hz"):
-        Bridge(paper.controller, _scenario(), FlyConfig(rate_hz=100.0))
+        Bridge(paper.controller, _scenario(), FlyConfig(timing=TimingConfig(rate_hz=100.0)))
 
 
 def test_config_round_trips_through_toml() -> None:
     config = FlyConfig(
-        connect="udpin:127.0.0.1:14550",
-        rate_hz=100,
-        output="rc-override",
-        rc=RcMapping(elevator=RcChannel(channel=2, reversed=True)),
-        wing_leveller=WingLeveller(enabled=True, kp_per_rad=2.0),
+        link=LinkConfig(connect="udpin:127.0.0.1:14550"),
+        timing=TimingConfig(rate_hz=100),
+        output=OutputConfig(
+            kind="rc-override",
+            rc=RcMapping(elevator=RcChannel(channel=2, reversed=True)),
+            wing_leveller=WingLeveller(enabled=True, kp_per_rad=2.0),
+        ),
     )
     assert parse_config_toml(config.to_toml()) == config
-    assert_allclose(config.period_ns, 10_000_000)
+    assert_allclose(config.timing.period_ns, 10_000_000)
 
 
 def test_flight_series_is_a_bounded_ring_in_time_order() -> None:
@@ -340,7 +352,7 @@ def test_measurements_read_from_their_fields_are_the_message_path(paper, vehicle
     # objects (the path a tick waits for); a bridge without that path must record, count and command exactly the
     # same. A datagram with anything else in it takes the message path. prepare_tick (done before a real-time wait,
     # sometimes for another instant) must not change a tick either.
-    fields, objects = (Bridge(paper.controller, _scenario(), FlyConfig(measurement=measurement)) for _ in range(2))
+    fields, objects = (Bridge(paper.controller, _scenario(), FlyConfig(link=LinkConfig(measurement=measurement))) for _ in range(2))
     objects._field_readers = {}
     read_by_fields: list[int] = []
     for msg_id, read in list(fields._field_readers.items()):

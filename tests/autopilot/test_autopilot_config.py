@@ -23,21 +23,28 @@ def _args(*argv: str) -> argparse.Namespace:
 @pytest.mark.parametrize(
     ("text", "match"),
     [
-        ("rate_hz = 5", "rate_hz"),
-        ("rate_hz = 401.0", "rate_hz"),
-        ("output = 'pwm'", "output"),
-        ("telemetry_timeout_ticks = 0", "telemetry_timeout_ticks"),
-        ("anti_windup_gain = 1.5", "anti_windup_gain"),
+        ("[timing]\nrate_hz = 5", "rate_hz"),
+        ("[timing]\nrate_hz = 401.0", "rate_hz"),
+        ("[output]\nkind = 'pwm'", "output"),
+        ("[link]\ntelemetry_timeout_ticks = 0", "telemetry_timeout_ticks"),
+        ("[law]\nanti_windup_gain = 1.5", "anti_windup_gain"),
         ("rate = 50", "unknown key"),
-        ("[rc.elevator]\nchannel = 3", "different channel"),
-        ("[rc.elevator]\npwm_min = 1600", "pwm_trim"),
-        ("[wing_leveller]\nenabled = true", "rc-override"),
-        ("source_system = 1\nsource_component = 1", "different"),
-        ("lockstep = 'yes'", "lockstep"),
+        ("[output.rc.elevator]\nchannel = 3", "different channel"),
+        ("[output.rc.elevator]\npwm_min = 1600", "pwm_trim"),
+        ("[output.wing_leveller]\nenabled = true", "rc-override"),
+        ("[link]\nsource_system = 1\nsource_component = 1", "different"),
+        ("[timing]\nlockstep = 'yes'", "lockstep"),
+        # Typos and misplaced tables are refused with the nearest key, not flown on defaults.
+        ("[output.rc.elevator]\nchanel = 2", "did you mean 'channel'"),
+        ("[simulator.actuator]\nlags = true", "unknown key 'simulator.actuator'"),
+        ("[timming]\nrate_hz = 50.0", "did you mean 'timing'"),
+        # A key of the old flat layout names its new place.
+        ("rate_hz = 50.0", r"moved: write it as \[timing\] rate_hz"),
+        ("[rc.elevator]\nchannel = 2", r"moved: write it as \[output.rc\] table"),
     ],
 )
 def test_bad_config_is_refused_with_the_key_named(text: str, match: str) -> None:
-    base = "output = 'rc-override'\n" if text.startswith("[rc") else ""
+    base = "[output]\nkind = 'rc-override'\n" if text.startswith("[output.rc") else ""
     with pytest.raises(ConfigError, match=match):
         parse_config_toml(base + text, source="bad.toml")
 
@@ -45,30 +52,30 @@ def test_bad_config_is_refused_with_the_key_named(text: str, match: str) -> None
 def test_file_then_flags(tmp_path) -> None:
     path = tmp_path / "fly.toml"
     path.write_text(
-        "connect = 'udpin:127.0.0.1:14550'\nrate_hz = 100\noutput = 'rc-override'\nduration_s = 12.5\n"
-        "[rc.elevator]\nchannel = 5\nreversed = true\n"
+        "duration_s = 12.5\n[link]\nconnect = 'udpin:127.0.0.1:14550'\n[timing]\nrate_hz = 100\n"
+        "[output]\nkind = 'rc-override'\n[output.rc.elevator]\nchannel = 5\nreversed = true\n"
     )
     config = fly.effective_config(_args("--config", str(path), "--rate-hz", "50", "--duration", "3"))
-    assert config.rate_hz == 50.0  # flag wins
+    assert config.timing.rate_hz == 50.0  # flag wins
     assert config.duration_s == 3.0  # flag wins
-    assert config.output == "rc-override"  # from the file
-    assert config.rc.elevator == RcChannel(channel=5, reversed=True)  # from the file
-    assert config.rc.throttle == RcMapping().throttle  # default
-    assert config.connect == "udpin:127.0.0.1:14550"
-    assert config.lockstep is False and config.sim_disturbances is False
+    assert config.output.kind == "rc-override"  # from the file
+    assert config.output.rc.elevator == RcChannel(channel=5, reversed=True)  # from the file
+    assert config.output.rc.throttle == RcMapping().throttle  # default
+    assert config.link.connect == "udpin:127.0.0.1:14550"
+    assert config.timing.lockstep is False and config.simulator.disturbances is False
 
 
 def test_builtin_simulator_defaults_to_lockstep_unless_told() -> None:
-    assert fly.effective_config(_args()).lockstep is True
-    assert fly.effective_config(_args()).sim_disturbances is True
-    assert fly.effective_config(_args("--no-lockstep")).lockstep is False
+    assert fly.effective_config(_args()).timing.lockstep is True
+    assert fly.effective_config(_args()).simulator.disturbances is True
+    assert fly.effective_config(_args("--no-lockstep")).timing.lockstep is False
 
 
 @pytest.mark.parametrize(
     ("argv", "toml"),
     [
-        ((), "rate_hz = 5.0\n"),
-        ((), "output = 'rc-override'\n[rc.throttle]\nchannel = 2\n"),
+        ((), "[timing]\nrate_hz = 5.0\n"),
+        ((), "[output]\nkind = 'rc-override'\n[output.rc.throttle]\nchannel = 2\n"),
         (("--rate-hz", "100"), ""),  # the controller file is discretized for 50 Hz
         (("--scenario", "missing.toml"), ""),
     ],
@@ -146,7 +153,7 @@ def test_bad_scenario_is_refused(text: str, match: str) -> None:
 
 def test_frozen_config_is_validated_on_replace() -> None:
     with pytest.raises(ConfigError, match="rate_hz"):
-        FlyConfig().with_overrides(rate_hz=1000.0)
+        FlyConfig().with_overrides(timing={"rate_hz": 1000.0})
 
 
 @pytest.mark.parametrize(
@@ -177,8 +184,8 @@ def test_bad_connection_strings(url: str) -> None:
 
 def test_simulator_and_rerun_options_from_the_file(tmp_path) -> None:
     path = tmp_path / "fly.toml"
-    path.write_text("sim_turbulence = 'light'\nsim_seed = 7\nrerun = 'save out.rrd'\n")
+    path.write_text("[simulator]\nturbulence = 'light'\nseed = 7\n[logging]\nrerun = 'save out.rrd'\n")
     config = fly.effective_config(_args("--config", str(path), "--sim-seed", "9"))
-    assert (config.sim_turbulence, config.sim_seed, config.sim_noise, config.rerun) == ("light", 9, False, "save out.rrd")
-    with pytest.raises(ConfigError, match="sim_turbulence"):
-        parse_config_toml("sim_turbulence = 'stormy'")
+    assert (config.simulator.turbulence, config.simulator.seed, config.simulator.noise, config.logging.rerun) == ("light", 9, False, "save out.rrd")
+    with pytest.raises(ConfigError, match="simulator.turbulence"):
+        parse_config_toml("[simulator]\nturbulence = 'stormy'")

@@ -13,7 +13,7 @@ import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
 from autopilot.bridge import Bridge
-from autopilot.config import FlyConfig
+from autopilot.config import FlyConfig, LinkConfig, OutputConfig
 from autopilot.link import MavlinkLink
 from autopilot.outputs import normalised, pwm_us, throttle_normalised
 from autopilot.runner import fly
@@ -35,10 +35,13 @@ def _telemetry_arrivals(recorder) -> dict[str, np.ndarray]:
 
 
 def test_failsafe_rc_override_and_release_over_udp(paper, free_udp_port, fake_vehicle, list_recorder) -> None:
-    config = FlyConfig(connect=f"udpout:127.0.0.1:{free_udp_port}", output="rc-override", telemetry_timeout_ticks=4)
+    config = FlyConfig(
+        link=LinkConfig(connect=f"udpout:127.0.0.1:{free_udp_port}", telemetry_timeout_ticks=4),
+        output=OutputConfig(kind="rc-override"),
+    )
     bridge = Bridge(paper.controller, SCENARIO, config)
     with fake_vehicle(free_udp_port, gaps=((1.0, 1.5),)) as vehicle:
-        with MavlinkLink(config.connect) as link:
+        with MavlinkLink(config.link.connect) as link:
             result = fly(bridge, link, list_recorder, duration_s=SCENARIO.duration_s)
         time.sleep(0.1)
     assert result.ended == "duration"
@@ -74,8 +77,8 @@ def test_failsafe_rc_override_and_release_over_udp(paper, free_udp_port, fake_ve
     for c in commands:
         if c["engaged"]:
             expected = (
-                pwm_us(normalised(c["elevator_rad"], signals[0].min, signals[0].max), config.rc.elevator),
-                pwm_us(throttle_normalised(c["throttle_norm"]), config.rc.throttle),
+                pwm_us(normalised(c["elevator_rad"], signals[0].min, signals[0].max), config.output.rc.elevator),
+                pwm_us(throttle_normalised(c["throttle_norm"]), config.output.rc.throttle),
             )
             assert (c["elevator_pwm_us"], c["throttle_pwm_us"]) == expected
         else:
@@ -132,12 +135,12 @@ def test_silent_vehicle_gives_a_clear_link_error(paper, free_udp_port, list_reco
 
     from autopilot.errors import LinkError
 
-    config = FlyConfig(connect=f"udpout:127.0.0.1:{free_udp_port}", heartbeat_wait_s=0.5)
+    config = FlyConfig(link=LinkConfig(connect=f"udpout:127.0.0.1:{free_udp_port}", heartbeat_wait_s=0.5))
     bridge = Bridge(paper.controller, SCENARIO, config)
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as silent:
         silent.bind(("127.0.0.1", free_udp_port))
         silent.settimeout(2.0)
-        with MavlinkLink(config.connect) as link, pytest.raises(LinkError, match="no HEARTBEAT from vehicle system 1"):
+        with MavlinkLink(config.link.connect) as link, pytest.raises(LinkError, match="no HEARTBEAT from vehicle system 1"):
             fly(bridge, link, list_recorder, duration_s=1.0)
         hello, _ = silent.recvfrom(2048)
     (first,) = mavlink.MAVLink(None).parse_buffer(hello)

@@ -7,7 +7,7 @@ import random
 import pytest
 
 from autopilot.bridge import Bridge
-from autopilot.config import FlyConfig, parse_config_toml
+from autopilot.config import FlyConfig, LinkConfig, TimingConfig, parse_config_toml
 from autopilot.errors import AutopilotError
 from autopilot.link import MavlinkLink
 from autopilot.runner import fly
@@ -81,11 +81,11 @@ def test_bad_aligner_settings_are_refused(kwargs):
 
 
 def test_the_key_is_in_the_config_file():
-    assert FlyConfig().align_to_telemetry is True
-    config = parse_config_toml("align_to_telemetry = false\n", source="a.toml")
-    assert config.align_to_telemetry is False and parse_config_toml(config.to_toml(), source="again") == config
+    assert FlyConfig().timing.align_to_telemetry is True
+    config = parse_config_toml("[timing]\nalign_to_telemetry = false\n", source="a.toml")
+    assert config.timing.align_to_telemetry is False and parse_config_toml(config.to_toml(), source="again") == config
     with pytest.raises(Exception, match="align_to_telemetry"):
-        parse_config_toml('align_to_telemetry = "yes"\n', source="b.toml")
+        parse_config_toml('[timing]\nalign_to_telemetry = "yes"\n', source="b.toml")
 
 
 @pytest.mark.parametrize(("align", "on_telemetry"), [(True, True), (True, False), (False, True)])
@@ -94,8 +94,8 @@ def test_a_real_time_flight_aligns_its_grid_when_asked(paper, list_recorder, ali
 
     scenario = parse_scenario_toml("name = 'hold'\nduration_s = 2.5\n", source="hold")
     config = FlyConfig(
-        rate_hz=50.0, heartbeat_wait_s=20.0, sched_policy="other", align_to_telemetry=align,
-        tick_on_telemetry=on_telemetry,
+        timing=TimingConfig(rate_hz=50.0, sched_policy="other", align_to_telemetry=align, tick_on_telemetry=on_telemetry),
+        link=LinkConfig(heartbeat_wait_s=20.0),
     )
     with run_simulator_process(SimConfig(turbulence="off", sensor_noise=False)) as sim:
         bridge = Bridge(paper.controller, scenario, config)

@@ -8,13 +8,15 @@ run's ``realtime`` event from the recorder, and the thread's state after
 
 from __future__ import annotations
 
+import argparse
 import os
 import sys
 
 import pytest
 
 from autopilot.bridge import Bridge
-from autopilot.config import FlyConfig, parse_config_toml
+from autopilot.commands import fly as fly_command
+from autopilot.config import FlyConfig, LinkConfig, TimingConfig, parse_config_toml
 from autopilot.errors import ConfigError
 from autopilot.link import MavlinkLink
 from autopilot.runner import fly
@@ -26,42 +28,50 @@ SCENARIO = parse_scenario_toml("name = 'hold'\nduration_s = 0.6\n", source="hold
 
 def test_real_time_keys_from_a_file_round_trip() -> None:
     text = (
-        'sched_policy = "fifo"\nsched_priority = 40\nlock_memory = false\ncpu_affinity = [1, 0]\n'
+        '[timing]\nsched_policy = "fifo"\nsched_priority = 40\nlock_memory = false\ncpu_affinity = [1, 0]\n'
         "spin_adaptive = false\nspin_us = 350.0\nspin_max_us = 800.0\ncpu_dma_latency_us = 0\n"
     )
     config = parse_config_toml(text, source="rt.toml")
-    assert (config.sched_policy, config.sched_priority, config.lock_memory) == ("fifo", 40, False)
-    assert config.cpu_affinity == (1, 0) and (config.spin_adaptive, config.spin_us, config.spin_max_us) == (False, 350.0, 800.0)
+    assert (config.timing.sched_policy, config.timing.sched_priority, config.timing.lock_memory) == ("fifo", 40, False)
+    timing = config.timing
+    assert timing.cpu_affinity == (1, 0) and (timing.spin_adaptive, timing.spin_us, timing.spin_max_us) == (False, 350.0, 800.0)
     assert parse_config_toml(config.to_toml(), source="again") == config
     request = realtime_request(config)
     assert (request.sched_policy, request.sched_priority, request.lock_memory, request.cpus) == ("fifo", 40, False, (1, 0))
-    assert config.cpu_dma_latency_us == 0 == request.cpu_dma_latency_us
+    assert config.timing.cpu_dma_latency_us == 0 == request.cpu_dma_latency_us
 
 
 def test_defaults_take_what_is_permitted_and_learn_the_spin() -> None:
     config = FlyConfig()
-    assert (config.sched_policy, config.lock_memory, config.cpu_affinity, config.spin_adaptive) == ("auto", True, None, True)
-    assert config.cpu_dma_latency_us is None  # machine-wide: only when asked
+    timing = config.timing
+    assert (timing.sched_policy, timing.lock_memory, timing.cpu_affinity, timing.spin_adaptive) == ("auto", True, None, True)
+    assert config.timing.cpu_dma_latency_us is None  # machine-wide: only when asked
     assert realtime_request(config).sched_policy == "auto"
-    assert realtime_request(FlyConfig(sched_fifo=True)).sched_policy == "fifo"
+    assert realtime_request(FlyConfig(timing=TimingConfig(sched_policy="fifo"))).sched_policy == "fifo"
+    # --sched-fifo is the one flag for it: the file's sched_policy = "fifo", not a second switch.
+    parser = argparse.ArgumentParser()
+    fly_command.add_arguments(parser)
+    flagged = fly_command.effective_config(parser.parse_args(["--sched-fifo"]))
+    assert realtime_request(flagged).sched_policy == "fifo"
 
 
 @pytest.mark.parametrize(
     "text, match",
     [
-        ('sched_policy = "rt"', "config sched_policy: got 'rt'"),
-        ('sched_fifo = true\nsched_policy = "other"', "config sched_policy: got 'other'.*sched_fifo = true"),
-        ("lock_memory = 1", "config lock_memory"),
-        ("cpu_affinity = []", "config cpu_affinity: got"),
-        ("cpu_affinity = [-1]", "config cpu_affinity"),
-        ("cpu_affinity = [0, 0]", "distinct"),
-        ('cpu_affinity = "1"', "config cpu_affinity"),
-        ("cpu_affinity = [true]", "config cpu_affinity"),
-        ("spin_adaptive = 1", "config spin_adaptive"),
-        ("spin_max_us = 0.0", "config spin_max_us"),
-        ("spin_max_us = 6000.0", "config spin_max_us"),
-        ("cpu_dma_latency_us = -1", "config cpu_dma_latency_us"),
-        ("cpu_dma_latency_us = 1.5", "config cpu_dma_latency_us"),
+        ('[timing]\nsched_policy = "rt"', "config timing.sched_policy: got 'rt'"),
+        ('[timing]\nsched_policy = "other"\nsched_fifo = true', "unknown key 'timing.sched_fifo'"),
+        ("sched_fifo = true", 'sched_fifo.*sched_policy = "fifo"'),
+        ("[timing]\nlock_memory = 1", "config timing.lock_memory"),
+        ("[timing]\ncpu_affinity = []", "config timing.cpu_affinity: got"),
+        ("[timing]\ncpu_affinity = [-1]", "config timing.cpu_affinity"),
+        ("[timing]\ncpu_affinity = [0, 0]", "distinct"),
+        ('[timing]\ncpu_affinity = "1"', "config timing.cpu_affinity"),
+        ("[timing]\ncpu_affinity = [true]", "config timing.cpu_affinity"),
+        ("[timing]\nspin_adaptive = 1", "config timing.spin_adaptive"),
+        ("[timing]\nspin_max_us = 0.0", "config timing.spin_max_us"),
+        ("[timing]\nspin_max_us = 6000.0", "config timing.spin_max_us"),
+        ("[timing]\ncpu_dma_latency_us = -1", "config timing.cpu_dma_latency_us"),
+        ("[timing]\ncpu_dma_latency_us = 1.5", "config timing.cpu_dma_latency_us"),
     ],
 )
 def test_bad_real_time_keys_are_refused(text: str, match: str) -> None:
@@ -69,8 +79,8 @@ def test_bad_real_time_keys_are_refused(text: str, match: str) -> None:
         parse_config_toml(text, source="rt.toml")
 
 
-def _fly(paper, port, fake_vehicle, recorder, **options):
-    config = FlyConfig(connect=f"udpout:127.0.0.1:{port}", **options)
+def _fly(paper, port, fake_vehicle, recorder, timing=None):
+    config = FlyConfig(link=LinkConfig(connect=f"udpout:127.0.0.1:{port}"), timing=timing or TimingConfig())
     bridge = Bridge(paper.controller, SCENARIO, config)
     seen: list[tuple[int, int]] = []
 
@@ -80,7 +90,7 @@ def _fly(paper, port, fake_vehicle, recorder, **options):
 
     before = (os.sched_getscheduler(0), get_timer_slack_ns(), os.sched_getaffinity(0))
     with fake_vehicle(port):
-        with MavlinkLink(config.connect) as link:
+        with MavlinkLink(config.link.connect) as link:
             result = fly(bridge, link, recorder, duration_s=SCENARIO.duration_s, on_tick=on_tick)
     after = (os.sched_getscheduler(0), get_timer_slack_ns(), os.sched_getaffinity(0))
     return result, seen[0], before, after
@@ -92,7 +102,7 @@ def test_a_flight_says_what_it_ran_under_and_leaves_the_thread_as_found(
 ) -> None:
     cpu = max(os.sched_getaffinity(0))
     result, (policy, slack), before, after = _fly(
-        paper, free_udp_port, fake_vehicle, list_recorder, sched_policy="other", cpu_affinity=(cpu,)
+        paper, free_udp_port, fake_vehicle, list_recorder, timing=TimingConfig(sched_policy="other", cpu_affinity=(cpu,))
     )
     assert result.ended == "duration" and result.ticks > 0
     assert policy == os.SCHED_OTHER and slack == 1
@@ -125,7 +135,10 @@ def test_a_lockstep_flight_takes_no_real_time_settings(paper, list_recorder) -> 
 
     rates = {"ATTITUDE": 50.0, "VFR_HUD": 50.0, "HIL_STATE_QUATERNION": 50.0}
     sim_config = SimConfig(lockstep=True, turbulence="off", sensor_noise=False, control_rate_hz=50.0, rates_hz=rates)
-    config = FlyConfig(lockstep=True, heartbeat_wait_s=20.0, sched_policy="fifo", cpu_affinity=(max(os.sched_getaffinity(0)),))
+    config = FlyConfig(
+        timing=TimingConfig(lockstep=True, sched_policy="fifo", cpu_affinity=(max(os.sched_getaffinity(0)),)),
+        link=LinkConfig(heartbeat_wait_s=20.0),
+    )
     seen: list[int] = []
     with run_simulator_process(sim_config) as sim:
         bridge = Bridge(paper.controller, SCENARIO, config)

@@ -15,7 +15,7 @@ import time
 import numpy as np
 import pytest
 
-from autopilot.config import FlyConfig
+from autopilot.config import FlyConfig, TimingConfig
 from autopilot.errors import AutopilotError
 from autopilot.scheduler import POLL_STOP_NS, SPIN_MAX_PERIOD_SHARE, DeadlineClock, SpinMargin, loop_deadlines
 
@@ -153,12 +153,12 @@ def test_deadline_clock_without_a_margin_keeps_its_spin() -> None:
 
 @pytest.mark.parametrize("rate_hz, spin_max_us", [(100.0, 300.0), (400.0, 5000.0), (10.0, 5000.0)])
 def test_loop_deadlines_caps_the_margin_by_spin_max_us_and_a_share_of_the_period(rate_hz, spin_max_us) -> None:
-    config = FlyConfig(rate_hz=rate_hz, spin_max_us=spin_max_us)
+    config = FlyConfig(timing=TimingConfig(rate_hz=rate_hz, spin_max_us=spin_max_us))
     clock = loop_deadlines(config)
-    assert clock.period_ns == config.period_ns
-    assert clock.margin.max_ns == min(round(spin_max_us * 1000), round(SPIN_MAX_PERIOD_SHARE * config.period_ns))
-    assert clock.spin_ns == min(round(config.spin_us * 1000), clock.margin.max_ns)
-    fixed = loop_deadlines(FlyConfig(rate_hz=rate_hz, spin_adaptive=False, spin_us=250.0))
+    assert clock.period_ns == config.timing.period_ns
+    assert clock.margin.max_ns == min(round(spin_max_us * 1000), round(SPIN_MAX_PERIOD_SHARE * config.timing.period_ns))
+    assert clock.spin_ns == min(round(config.timing.spin_us * 1000), clock.margin.max_ns)
+    fixed = loop_deadlines(FlyConfig(timing=TimingConfig(rate_hz=rate_hz, spin_adaptive=False, spin_us=250.0)))
     assert fixed.margin is None and fixed.spin_ns == 250_000
 
 

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from autopilot.bridge import Bridge
-from autopilot.config import FlyConfig
+from autopilot.config import FlyConfig, LawConfig, LinkConfig, TimingConfig
 from autopilot.link import MavlinkLink
 from autopilot.recording import NullRecorder
 from autopilot.runner import fly
@@ -47,9 +47,13 @@ def _sim_config(**overrides) -> SimConfig:
     return SimConfig(**{**base, **overrides})
 
 
-def _fly(controller, scenario_text: str, sim_config: SimConfig, recorder=None, **config_overrides):
+def _fly(controller, scenario_text: str, sim_config: SimConfig, recorder=None, law=None):
     scenario = parse_scenario_toml(scenario_text, source="test")
-    config = FlyConfig(lockstep=True, heartbeat_wait_s=20.0, **config_overrides)
+    config = FlyConfig(
+        timing=TimingConfig(lockstep=True),
+        link=LinkConfig(heartbeat_wait_s=20.0),
+        law=law or LawConfig(),
+    )
     with run_simulator_process(sim_config) as sim:
         bridge = Bridge(controller, scenario, config)
         with MavlinkLink(sim.connect_url) as link:
@@ -85,7 +89,7 @@ def test_lockstep_flight_matches_the_design_prediction_and_stays_decoupled(paper
 
 
 def _saturate(controller, anti_windup: str):
-    _, bridge, result = _fly(controller, SATURATE, _sim_config(actuator_lags=True), anti_windup=anti_windup)
+    _, bridge, result = _fly(controller, SATURATE, _sim_config(actuator_lags=True), law=LawConfig(anti_windup=anti_windup))
     s = result.series
     t = np.asarray(s.flight_time_s)
     airspeed = np.asarray(s.measured_airspeed_m_s)

@@ -19,7 +19,7 @@ KEY = bytes(range(1, 33))
 
 
 def _config(tmp_path, controller_file, sha256: str, *, connect: str, key: bytes | None) -> str:
-    lines = [f'connect = "{connect}"', f'controller = "{controller_file}"', f'controller_sha256 = "{sha256}"']
+    lines = [f'controller = "{controller_file}"', f'controller_sha256 = "{sha256}"', "[link]", f'connect = "{connect}"']
     if key is not None:
         key_path = tmp_path / "signing.key"
         key_path.write_text(key.hex() + "\n", encoding="ascii")
@@ -95,10 +95,13 @@ def test_check_of_files_only_passes_a_good_config(tmp_path, controller_file, con
 def test_heartbeat_gaps_and_rates_are_judged_against_the_loops_needs() -> None:
     from collections import Counter
 
-    from autopilot.config import FlyConfig
+    from autopilot.config import FlyConfig, LinkConfig, TimingConfig
     from autopilot.deployment import LinkMeasurement, link_checks
 
-    config = FlyConfig(rate_hz=50.0, heartbeat_timeout_s=3.0, telemetry_timeout_ticks=4)
+    config = FlyConfig(
+        timing=TimingConfig(rate_hz=50.0),
+        link=LinkConfig(heartbeat_timeout_s=3.0, telemetry_timeout_ticks=4),
+    )
 
     def judged(heartbeats: list[float], vfr_hud: int, attitude: int) -> dict[str, str]:
         counts = Counter(VFR_HUD=vfr_hud, ATTITUDE=attitude, HEARTBEAT=len(heartbeats))

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import pytest
 
-from autopilot.config import FlyConfig, config_from_mapping
+from autopilot.config import FlyConfig, LinkConfig, TimingConfig, config_from_mapping
 from autopilot.deployment import FAIL, OK, WARN, check_files, realtime_check
 from autopilot.scheduler import RealtimeRequest, kernel_preemption, probe_realtime
 from unit_file import unit_entries
@@ -28,9 +28,9 @@ def test_the_shipped_unit_permits_what_the_shipped_config_asks(repo_root) -> Non
     config = config_from_mapping(
         tomllib.loads((repo_root / "autopilot/deploy/companion.toml").read_text(encoding="utf-8")), source="companion.toml"
     )
-    assert config.sched_policy == "fifo" and not config.lockstep
-    assert int(unit["LimitRTPRIO"][0]) >= config.sched_priority
-    if config.lock_memory:
+    assert config.timing.sched_policy == "fifo" and not config.timing.lockstep
+    assert int(unit["LimitRTPRIO"][0]) >= config.timing.sched_priority
+    if config.timing.lock_memory:
         assert unit["LimitMEMLOCK"] == ["infinity"]
     # The loop raises its own thread only; a unit-wide policy would make the log writer FIFO too.
     assert "CPUSchedulingPolicy" not in unit
@@ -38,7 +38,7 @@ def test_the_shipped_unit_permits_what_the_shipped_config_asks(repo_root) -> Non
 
 
 def test_check_reports_the_loop_threads_settings(tmp_path) -> None:
-    config = FlyConfig(connect="/dev/ttyAMA0:921600")
+    config = FlyConfig(link=LinkConfig(connect="/dev/ttyAMA0:921600"))
     check = realtime_check(config)
     assert check.name == "realtime" and check.status in (OK, WARN)
     expected = probe_realtime(RealtimeRequest()).messages()[0][1]
@@ -49,23 +49,26 @@ def test_check_reports_the_loop_threads_settings(tmp_path) -> None:
 
 
 def test_check_names_the_kernels_preemption_model() -> None:
-    checks, _ = check_files(FlyConfig(connect="/dev/ttyAMA0:921600"))
+    checks, _ = check_files(FlyConfig(link=LinkConfig(connect="/dev/ttyAMA0:921600")))
     line = next(c for c in checks if c.name == "kernel preemption")
     mode = kernel_preemption()[0]
     assert line.detail.startswith(f"kernel preemption {mode} (")
     assert line.status == (WARN if mode in ("none", "voluntary") else OK)
-    lockstep, _ = check_files(FlyConfig(connect="/dev/ttyAMA0:921600", lockstep=True))
+    lockstep, _ = check_files(FlyConfig(
+        link=LinkConfig(connect="/dev/ttyAMA0:921600"),
+        timing=TimingConfig(lockstep=True),
+    ))
     assert "kernel preemption" not in [c.name for c in lockstep]
 
 
 def test_check_of_lockstep_takes_nothing() -> None:
-    check = realtime_check(FlyConfig(lockstep=True, sched_policy="fifo", cpu_affinity=(10_000,)))
+    check = realtime_check(FlyConfig(timing=TimingConfig(lockstep=True, sched_policy="fifo", cpu_affinity=(10_000,))))
     assert (check.status, check.name) == (OK, "realtime") and "lockstep" in check.detail
 
 
 def test_check_fails_a_cpu_the_process_may_not_use() -> None:
     missing = max(os.sched_getaffinity(0)) + 1000
-    check = realtime_check(FlyConfig(cpu_affinity=(missing,)))
+    check = realtime_check(FlyConfig(timing=TimingConfig(cpu_affinity=(missing,))))
     assert check.status == FAIL and "cpu_affinity" in check.detail and str(missing) in check.detail
 
 
@@ -82,7 +85,7 @@ def test_check_fails_fifo_that_this_user_may_not_take(repo_root) -> None:
 def _check_as_unprivileged(repo_root: Path, folder: Path) -> None:
     os.chmod(folder, 0o755)
     config = folder / "fifo.toml"
-    config.write_text('connect = "/dev/ttyAMA0:921600"\nsched_policy = "fifo"\n', encoding="utf-8")
+    config.write_text('[link]\nconnect = "/dev/ttyAMA0:921600"\n[timing]\nsched_policy = "fifo"\n', encoding="utf-8")
     os.chmod(config, 0o644)
     prefix: list[str] = []
     if os.geteuid() == 0:

@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 
 from autopilot.bridge import Bridge
-from autopilot.config import FlyConfig
+from autopilot.config import FlyConfig, LinkConfig, LoggingConfig, TimingConfig
 from autopilot.connection import link_report, open_flight_link
 from autopilot.errors import LinkError
 from autopilot.link import check_url, split_serial
@@ -63,7 +63,11 @@ def test_flies_through_a_cable_pull_without_restart(controller_file, pty_vehicle
     with run_simulator_process(sim_config) as sim:
         vehicle = pty_vehicle(sim.port)
         url = f"{vehicle.path}:921600"
-        config = FlyConfig(connect=url, rate_hz=50.0, heartbeat_wait_s=15.0, log="none")
+        config = FlyConfig(
+            link=LinkConfig(connect=url, heartbeat_wait_s=15.0),
+            timing=TimingConfig(rate_hz=50.0),
+            logging=LoggingConfig(run_log="none"),
+        )
         bridge = Bridge(controller, scenario, config)
         events: dict[str, float] = {}
 

@@ -55,18 +55,16 @@ def _command(repo_root: Path, tmp_path: Path, sim_url: str, controller_file: Pat
     key_path.write_bytes(KEY)
     os.chmod(key_path, 0o600)
     config = config_from_mapping(shipped, source="companion.toml")
-    if config.sched_policy == "fifo" and not _fifo_permitted(config):
+    if config.timing.sched_policy == "fifo" and not _fifo_permitted(config):
         # the unit grants the priority (LimitRTPRIO); a test host without it flies the same config under "auto"
-        config = replace(config, sched_policy="auto")
+        config = config.with_overrides(timing={"sched_policy": "auto"})
     config = replace(
         config,
-        connect=sim_url,
+        link=replace(config.link, connect=sim_url, signing_key=str(key_path), heartbeat_wait_s=20.0),
         controller=str(controller_file),
         controller_sha256=sha256,
         scenario=None,
-        signing_key=str(key_path),
-        log=str(tmp_path / "runs"),
-        heartbeat_wait_s=20.0,
+        logging=replace(config.logging, run_log=str(tmp_path / "runs")),
     )
     config_path = tmp_path / "companion.toml"
     config_path.write_text(config.to_toml(), encoding="utf-8")

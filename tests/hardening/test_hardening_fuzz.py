@@ -18,7 +18,7 @@ import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
 from autopilot.bridge import Bridge
-from autopilot.config import FlyConfig
+from autopilot.config import FlyConfig, LinkConfig
 from hil.sim import SimConfig, run_simulator_process
 from hostile_frames import MALFORMED_KINDS, build_corpus
 from link_proxy import LinkProxy
@@ -153,7 +153,7 @@ def test_bridge_and_simulator_fly_on_through_a_udp_fuzz(paper_controller, steady
     to_bridge = [data for _, data in bridge_corpus]
     malformed = sum(1 for kind, _ in bridge_corpus if kind in MALFORMED_KINDS)
     with run_simulator_process(sim_config) as sim, LinkProxy(sim.port, seed=1, max_duration_s=60.0) as proxy:
-        config = FlyConfig(connect=proxy.url, heartbeat_wait_s=20.0)
+        config = FlyConfig(link=LinkConfig(connect=proxy.url, heartbeat_wait_s=20.0))
         fuzzer = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         try:
             with ThreadFlight(paper_controller.controller, steady_scenario, config, duration_s=FLIGHT_S) as flight:
@@ -238,7 +238,7 @@ def test_simulator_counts_each_kind_where_it_belongs() -> None:
 
 
 def test_a_non_finite_attitude_quaternion_is_rejected_not_read_as_90_degrees(paper_controller, steady_scenario) -> None:
-    bridge = Bridge(paper_controller.controller, steady_scenario, FlyConfig(measurement="hil_state"))
+    bridge = Bridge(paper_controller.controller, steady_scenario, FlyConfig(link=LinkConfig(measurement="hil_state")))
     vehicle = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
     for q in ([math.nan, 0.0, 0.0, 0.0], [1.0, 0.0, math.inf, 0.0]):
         frame = vehicle.hil_state_quaternion_encode(0, q, 0, 0, 0, 0, 0, 0, 0, 0, 0, 20100, 20100, 0, 0, 0)

@@ -19,7 +19,7 @@ import math
 import time
 from contextlib import ExitStack
 
-from autopilot.config import FlyConfig
+from autopilot.config import FlyConfig, LinkConfig, OutputConfig
 from flight_support import ListRecorder, ThreadFlight, check_commands, decode_all, reengage_jumps, stale_engaged_ticks
 from hil.sim import SimConfig, run_simulator_process
 from link_proxy import CLEAN, Impairment, LinkProxy
@@ -51,7 +51,7 @@ def test_loss_duplicates_reordering_bursts_and_a_vehicle_reboot(paper_controller
         stack.callback(lambda: sim_cm.__exit__(None, None, None))
         port = sim.port
         proxy = stack.enter_context(LinkProxy(port, seed=7, max_duration_s=90.0))
-        config = FlyConfig(connect=proxy.url, heartbeat_wait_s=20.0)
+        config = FlyConfig(link=LinkConfig(connect=proxy.url, heartbeat_wait_s=20.0))
         flight = stack.enter_context(
             ThreadFlight(paper_controller.controller, steady_scenario, config, duration_s=120.0, recorder=recorder)
         )
@@ -81,7 +81,7 @@ def test_loss_duplicates_reordering_bursts_and_a_vehicle_reboot(paper_controller
         second_life = sim.stats()
         result = flight.finish()
     assert math.isfinite(first_life["airspeed_m_s"])
-    timeout_ns = config.telemetry_timeout_ticks * config.period_ns
+    timeout_ns = config.link.telemetry_timeout_ticks * config.timing.period_ns
     assert stale_engaged_ticks(recorder, timeout_ns) == []
     jumps = reengage_jumps(recorder)
     assert len(jumps) >= 2  # the burst and the reboot at least
@@ -105,7 +105,10 @@ def test_override_lapse_stall_and_bridge_restart_with_rc_override(paper_controll
     trim = {s.name: s.trim for s in paper_controller.controller.outputs}
     recorder = ListRecorder()
     with run_simulator_process(sim_config) as sim, LinkProxy(sim.port, seed=8, max_duration_s=90.0) as proxy:
-        config = FlyConfig(connect=proxy.url, output="rc-override", heartbeat_wait_s=20.0)
+        config = FlyConfig(
+            link=LinkConfig(connect=proxy.url, heartbeat_wait_s=20.0),
+            output=OutputConfig(kind="rc-override"),
+        )
         with ThreadFlight(paper_controller.controller, steady_scenario, config, duration_s=120.0,
                           recorder=recorder) as flight:
             _wait(lambda: flight.bridge.engaged, 20.0, "the first engage")
@@ -138,7 +141,7 @@ def test_override_lapse_stall_and_bridge_restart_with_rc_override(paper_controll
     assert lapsed["elevator_command_rad"] == trim["elevator"] and lapsed["throttle_command_norm"] == trim["throttle"]
     assert released["override_lapses"] == lapses  # released by the bridge, not lapsed
     assert released["elevator_command_rad"] == trim["elevator"]
-    timeout_ns = config.telemetry_timeout_ticks * config.period_ns
+    timeout_ns = config.link.telemetry_timeout_ticks * config.timing.period_ns
     for rec in (recorder, second_recorder):
         assert stale_engaged_ticks(rec, timeout_ns) == []
         assert all(e <= BUMPLESS_TOL and t <= BUMPLESS_TOL for e, t in reengage_jumps(rec))

@@ -78,7 +78,7 @@ def test_simulator_binds_loopback_unless_allowed() -> None:
 
 def test_fly_refuses_a_listening_link_beyond_loopback_and_warns_when_allowed(tmp_path, free_udp_port, capsys) -> None:
     config = tmp_path / "wait.toml"
-    config.write_text("heartbeat_wait_s = 0.3\nlog = \"none\"\n", encoding="utf-8")
+    config.write_text("[link]\nheartbeat_wait_s = 0.3\n[logging]\nrun_log = \"none\"\n", encoding="utf-8")
     url = f"udpin:0.0.0.0:{free_udp_port}"
     assert main(["fly", "--config", str(config), "--connect", url, "--rerun", "off"]) == 2
     refused = capsys.readouterr().err

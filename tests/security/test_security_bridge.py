@@ -20,7 +20,7 @@ import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
 from autopilot.bridge import Bridge
-from autopilot.config import FlyConfig
+from autopilot.config import FlyConfig, LinkConfig, LoggingConfig, TimingConfig
 from autopilot.connection import link_report, open_flight_link
 from autopilot.runner import fly
 from autopilot.scenario import parse_scenario_toml
@@ -80,7 +80,7 @@ def _fly(controller: Any, port: int, *, key: bytes | None) -> tuple[Any, dict, l
     scenario = parse_scenario_toml(
         f'name = "hold"\nduration_s = 1.5\n[base]\nairspeed_m_s = {TRIM_AIRSPEED_M_S!r}\npitch_rad = {TRIM_PITCH_RAD!r}\n'
     )
-    config = FlyConfig(connect=f"udpin:127.0.0.1:{port}", rate_hz=50.0, heartbeat_wait_s=10.0, log="none")
+    config = FlyConfig(link=LinkConfig(connect=f"udpin:127.0.0.1:{port}", heartbeat_wait_s=10.0), timing=TimingConfig(rate_hz=50.0), logging=LoggingConfig(run_log="none"))
     bridge = Bridge(controller, scenario, config)
     recorder = _Recorder()
     sent_by_vehicle: set[bytes] = set()
@@ -112,7 +112,7 @@ def _fly(controller: Any, port: int, *, key: bytes | None) -> tuple[Any, dict, l
     thread = threading.Thread(target=vehicle, daemon=True)
     signing = None if key is None else SigningConfig(key)
     try:
-        with open_flight_link(config.connect, source_system=255, source_component=191, signing=signing) as link:
+        with open_flight_link(config.link.connect, source_system=255, source_component=191, signing=signing) as link:
             thread.start()
             result = fly(bridge, link, recorder, duration_s=1.5)
             report = link_report(link)
@@ -151,7 +151,7 @@ def test_without_signing_the_same_attack_moves_the_surfaces(controller, free_udp
 
 def test_the_bridge_listens_only_to_the_vehicle_and_its_ground_station(controller) -> None:
     scenario = parse_scenario_toml('name = "hold"\nduration_s = 1.0\n')
-    bridge = Bridge(controller, scenario, FlyConfig(target_system=1, gcs_system=250))
+    bridge = Bridge(controller, scenario, FlyConfig(link=LinkConfig(target_system=1, gcs_system=250)))
     stranger = mavlink.MAVLink(None, srcSystem=42, srcComponent=1)
     gcs = mavlink.MAVLink(None, srcSystem=250, srcComponent=190)
     speed = lambda mav, v: bytes(  # noqa: E731

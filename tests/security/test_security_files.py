@@ -115,7 +115,7 @@ def test_a_pinned_hash_refuses_a_consistently_rehashed_controller(controller_fil
     rehashed = _altered(controller_file, tmp_path, rehash=True)
     pin = json.loads(controller_file.read_text(encoding="utf-8"))["sha256"]
     config = tmp_path / "pinned.toml"
-    config.write_text(f'controller_sha256 = "{pin}"\nlog = "none"\n', encoding="utf-8")
+    config.write_text(f'controller_sha256 = "{pin}"\n[logging]\nrun_log = "none"\n', encoding="utf-8")
     args = ["fly", "--config", str(config), "--rerun", "off", "--duration", "1", "--controller", str(rehashed)]
     assert main(args) == 2
     assert "pins controller_sha256" in capsys.readouterr().err
