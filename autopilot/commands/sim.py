@@ -117,7 +117,7 @@ def defaults_note(config: object) -> str | None:
     from autopilot.config import FlyConfig
 
     fly = FlyConfig()
-    flown = {"turbulence": fly.sim_turbulence, "sensor_noise": fly.sim_noise}
+    flown = {"turbulence": str(fly.simulator.turbulence), "sensor_noise": fly.simulator.noise}
     differs = [f"{k} {getattr(config, k)!r} (fly: {v!r})" for k, v in flown.items() if getattr(config, k) != v]
     if not differs:
         return None
