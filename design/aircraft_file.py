@@ -57,19 +57,149 @@ Engineering value = trim + per_model_unit * model value. Polynomials follow
 from __future__ import annotations
 
 import hashlib
-import math
-import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any
 
+import msgspec
 import numpy as np
 
 from design import polynomials
-from design.errors import AircraftFileError
+from design.errors import MISSING, AircraftFileError
+from design.files import (
+    Finite,
+    NonEmpty,
+    Positive,
+    Table,
+    allowed,
+    decode,
+    parse_toml,
+    read_text,
+)
 
 FORMAT_VERSION = 1
+
+# The tables of the file, as written. To add a key, add a field to the table
+# that holds it; a key no table declares is refused (design.files).
+
+#: A complex root pair ``[re, im]`` (both roots ``re ± j im`` are meant).
+RootPair = allowed(Annotated[list[Finite], msgspec.Meta(min_length=2, max_length=2)], "a complex pair [re, im]")
+Row = Annotated[list[Finite], msgspec.Meta(min_length=1)]
+Matrix = allowed(Annotated[list[Row], msgspec.Meta(min_length=1)], "a matrix (a non-empty array of rows of numbers)")
+Names = list[NonEmpty]
+Printed = allowed(
+    Annotated[str, msgspec.Meta(pattern=r"^[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?$")],
+    "a decimal number written as a string (to keep its printed digits)",
+)
+PrintedList = Annotated[list[Printed], msgspec.Meta(min_length=1)]
+FileName = allowed(
+    Annotated[str, msgspec.Meta(pattern=r"^[A-Za-z0-9._-]+$")], "a filename-safe name (letters, digits, - _ .)"
+)
+
+
+class PolynomialTable(Table):
+    """``{ coefficients = [...] }`` (highest power first) or ``{ roots = [...], gain = g }``."""
+
+    coefficients: Row | None = None
+    roots: list[Finite | RootPair] | None = None
+    gain: Finite | None = None
+
+
+class OutputTable(Table):
+    """One ``[[outputs]]`` table: a measured output, ``min``/``max`` its plausibility envelope."""
+
+    name: NonEmpty
+    unit: NonEmpty
+    trim: Finite
+    min: Finite
+    max: Finite
+    model_unit: NonEmpty | None = None
+    per_model_unit: Positive = 1.0
+    sign: str = ""
+
+
+class InputTable(OutputTable, kw_only=True):
+    """One ``[[inputs]]`` table: an actuator, ``min``/``max`` its position limits."""
+
+    rate_limit_per_s: Positive
+
+
+class ModelTable(Table):
+    """``[model]``: ``x' = F x + G u``, ``y = H x``."""
+
+    F: Matrix
+    G: Matrix
+    H: Matrix
+    state_names: Names
+    state_units: Names
+
+
+class ChannelTable(Table):
+    """One ``[[design.channels]]`` table: the choices (24), (3), (2) of one channel."""
+
+    output: NonEmpty
+    k: Finite
+    n: PolynomialTable
+    d: PolynomialTable
+    t: PolynomialTable
+    q: allowed(Positive, "a finite number > 0 (the output weight; Q positive definite)")
+
+
+class DesignTable(Table):
+    """``[design]``: the designer's choices."""
+
+    channels: list[ChannelTable]
+
+
+class DecouplerReference(Table):
+    """``[[reference.decoupler]]``: a printed entry of ``N(s)`` (24)."""
+
+    entry: allowed(Annotated[list[int], msgspec.Meta(min_length=2, max_length=2)], "[row, column], 1-based")
+    gain: Printed
+    numerator: PrintedList
+    denominator_roots: list[Printed] = msgspec.field(default_factory=list)
+
+
+class ControlReference(Table):
+    """``[[reference.control]]``: a printed ``a_i / c_i`` (12)."""
+
+    channel: int
+    gain: Printed
+    numerator: PrintedList
+    denominator: PrintedList
+
+
+class OutputReference(Table):
+    """``[[reference.output]]``: a printed ``c_i / p_i`` (21)."""
+
+    channel: int
+    numerator: PrintedList
+    denominator: PrintedList
+
+
+class ReferenceTable(Table):
+    """``[reference]``: printed values (read by :mod:`design.reference`)."""
+
+    source: str = ""
+    note: str = ""
+    decoupler: list[DecouplerReference] = msgspec.field(default_factory=list)
+    control: list[ControlReference] = msgspec.field(default_factory=list)
+    output: list[OutputReference] = msgspec.field(default_factory=list)
+
+
+class AircraftTable(Table):
+    """The whole file. ``[simulator]`` is the simulator's table, checked by ``hil`` (``hil.settings``)."""
+
+    format_version: int
+    name: FileName
+    model: ModelTable
+    inputs: list[InputTable]
+    outputs: list[OutputTable]
+    design: DesignTable
+    description: str = ""
+    reference: ReferenceTable = msgspec.field(default_factory=ReferenceTable)
+    simulator: dict[str, Any] = msgspec.field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -132,28 +262,23 @@ class Aircraft:
     text_sha256: str = ""
 
     def input(self, name: str) -> Signal:
-        return _by_name(self.inputs, name, "inputs")
+        return _by_name(self.inputs, name, "inputs", self.source)
 
     def output(self, name: str) -> Signal:
-        return _by_name(self.outputs, name, "outputs")
+        return _by_name(self.outputs, name, "outputs", self.source)
 
 
-def _by_name(signals: tuple[Signal, ...], name: str, where: str) -> Signal:
+def _by_name(signals: tuple[Signal, ...], name: str, where: str, source: str) -> Signal:
     for signal in signals:
         if signal.name == name:
             return signal
     names = [s.name for s in signals]
-    raise AircraftFileError(f"{where}: no signal named {name!r}; have {names}")
+    raise AircraftFileError(source, f"{where}[].name", name, f"one of {names}", problem=f"no signal named {name!r}")
 
 
 def read_aircraft_file(path: str | Path) -> Aircraft:
     """Read and validate an aircraft file from disk."""
-    path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise AircraftFileError(f"cannot read aircraft file {str(path)!r}: {exc.strerror}") from exc
-    return parse_aircraft(text, source=str(path))
+    return parse_aircraft(read_text(path, error=AircraftFileError, kind="aircraft file"), source=str(path))
 
 
 def builtin_aircraft_path(name: str = "paper") -> Path:
@@ -161,228 +286,164 @@ def builtin_aircraft_path(name: str = "paper") -> Path:
     path = Path(__file__).parent / "aircraft" / f"{name}.toml"
     if not path.is_file():
         shipped = sorted(p.stem for p in path.parent.glob("*.toml"))
-        raise AircraftFileError(f"no built-in aircraft {name!r}; shipped: {shipped}")
+        raise AircraftFileError(str(path), "", name, f"a shipped aircraft, one of {shipped}",
+                                problem=f"no built-in aircraft {name!r}; shipped: {shipped}")
     return path
 
 
 def parse_aircraft(text: str, *, source: str = "<string>") -> Aircraft:
     """Parse and validate the TOML text of an aircraft file."""
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise AircraftFileError(f"{source}: not valid TOML: {exc}") from exc
-    checker = _Checker(source)
-    aircraft = checker.aircraft(data)
+    data = parse_toml(text, source=source, error=AircraftFileError)
+    version = data.get("format_version")
+    if version != FORMAT_VERSION:  # before the layout: another version may have another one
+        raise AircraftFileError(source, "format_version", version if "format_version" in data else MISSING,
+                                f"{FORMAT_VERSION} (the format this software reads)")
+    table = decode(data, AircraftTable, source=source, error=AircraftFileError)
+    rules = _Rules(source)
     return Aircraft(
-        **aircraft,
+        **rules.aircraft(table),
+        reference=data.get("reference", {}),
+        simulator=data.get("simulator", {}),
         source=source,
         text_sha256=hashlib.sha256(text.encode("utf-8")).hexdigest(),
     )
 
 
-class _Checker:
-    """Validates the parsed TOML, one message per broken rule."""
+def polynomial(table: PolynomialTable, key: str, *, source: str,
+               error: type[AircraftFileError] | Any = AircraftFileError) -> np.ndarray:
+    """The read-only coefficients (highest power first) of a decoded :class:`PolynomialTable` at ``key``."""
+    if (table.coefficients is None) == (table.roots is None):
+        raise error(source, key, msgspec.structs.asdict(table), "{ coefficients = [...] } or { roots = [...], gain = g }",
+                    problem="needs exactly one of coefficients and roots")
+    if table.coefficients is not None:
+        if table.gain is not None:
+            raise error(source, f"{key}.gain", table.gain, "a gain only with roots (coefficients carry their own)")
+        poly = np.array(table.coefficients, dtype=float)
+    else:
+        roots: list[complex] = []
+        for root in table.roots or ():
+            if isinstance(root, list):
+                roots += [complex(root[0], root[1]), complex(root[0], -root[1])]
+            else:
+                roots.append(complex(root))
+        poly = polynomials.from_roots(roots, 1.0 if table.gain is None else table.gain)
+    poly = polynomials.trim(poly)
+    if not np.any(poly):
+        raise error(source, key, msgspec.structs.asdict(table), "a non-zero polynomial",
+                    problem="is the zero polynomial")
+    poly.setflags(write=False)
+    return poly
+
+
+def matrix(rows: list[list[float]], key: str, shape: tuple[int | None, int | None], *, source: str,
+           error: type[AircraftFileError] | Any = AircraftFileError) -> np.ndarray:
+    """The read-only matrix of decoded ``rows`` at ``key``, of ``shape`` (``None``: any size there)."""
+    widths = sorted({len(r) for r in rows})
+    if len(widths) > 1:
+        raise error(source, key, rows, "rows of equal length", problem=f"rows have different lengths {widths}")
+    got = (len(rows), widths[0] if widths else 0)
+    want = tuple(g if w is None else w for g, w in zip(got, shape))
+    if got != want:
+        raise error(source, key, rows, f"a {want[0]}x{want[1]} matrix", problem=f"shape {got[0]}x{got[1]}")
+    out = np.array(rows, dtype=float).reshape(got)
+    out.setflags(write=False)
+    return out
+
+
+class _Rules:
+    """The rules between keys, checked after decoding; each broken one raises the file error."""
 
     def __init__(self, source: str) -> None:
         self.source = source
 
-    def fail(self, key: str, message: str) -> AircraftFileError:
-        return AircraftFileError(f"{self.source}: {key}: {message}")
+    def fail(self, key: str, value: Any, allowed_text: str, problem: str | None = None) -> AircraftFileError:
+        return AircraftFileError(self.source, key, value, allowed_text, problem=problem)
 
-    def require(self, table: Mapping[str, Any], key: str, where: str) -> Any:
-        if key not in table:
-            return self._missing(where, key)
-        return table[key]
+    def matrix(self, rows: list[list[float]], key: str, shape: tuple[int | None, int | None]) -> np.ndarray:
+        return matrix(rows, key, shape, source=self.source)
 
-    def _missing(self, where: str, key: str) -> Any:
-        full = f"{where}.{key}" if where else key
-        raise self.fail(full, "missing (required)")
+    def names(self, names: list[str], key: str, count: int) -> tuple[str, ...]:
+        if len(names) != count:
+            raise self.fail(key, names, f"{count} names (one per state)")
+        return tuple(names)
 
-    def number(self, value: Any, key: str, *, positive: bool = False) -> float:
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise self.fail(key, f"expected a number, got {value!r}")
-        number = float(value)
-        if not math.isfinite(number):
-            raise self.fail(key, f"expected a finite number, got {value!r}")
-        if positive and number <= 0.0:
-            raise self.fail(key, f"must be > 0, got {value!r}")
-        return number
-
-    def string(self, value: Any, key: str) -> str:
-        if not isinstance(value, str) or not value:
-            raise self.fail(key, f"expected a non-empty string, got {value!r}")
-        return value
-
-    def matrix(self, value: Any, key: str, rows: int | None, cols: int | None) -> np.ndarray:
-        if not isinstance(value, list) or not value or not all(isinstance(r, list) for r in value):
-            raise self.fail(key, f"expected a matrix (a list of rows), got {value!r}")
-        widths = {len(r) for r in value}
-        if len(widths) != 1:
-            raise self.fail(key, f"rows have different lengths {sorted(widths)}")
-        shape = (len(value), widths.pop())
-        want_rows = shape[0] if rows is None else rows
-        want_cols = shape[1] if cols is None else cols
-        if shape != (want_rows, want_cols):
-            raise self.fail(key, f"shape {shape[0]}x{shape[1]}, expected {want_rows}x{want_cols}")
-        out = np.array(
-            [[self.number(x, f"{key}[{i}][{j}]") for j, x in enumerate(r)] for i, r in enumerate(value)]
-        )
-        out.setflags(write=False)
-        return out
-
-    def names(self, value: Any, key: str, count: int) -> tuple[str, ...]:
-        if not isinstance(value, list) or len(value) != count:
-            raise self.fail(key, f"expected a list of {count} strings, got {value!r}")
-        return tuple(self.string(v, f"{key}[{i}]") for i, v in enumerate(value))
-
-    def polynomial(self, value: Any, key: str) -> np.ndarray:
-        if not isinstance(value, Mapping) or len({"roots", "coefficients"} & set(value)) != 1:
-            raise self.fail(
-                key, f"expected {{ coefficients = [...] }} or {{ roots = [...], gain = g }}, got {value!r}"
-            )
-        if "coefficients" in value:
-            coeffs = value["coefficients"]
-            if not isinstance(coeffs, list) or not coeffs:
-                raise self.fail(f"{key}.coefficients", f"expected a non-empty list, got {coeffs!r}")
-            poly = np.array([self.number(c, f"{key}.coefficients[{i}]") for i, c in enumerate(coeffs)])
-        else:
-            roots_in = value["roots"]
-            if not isinstance(roots_in, list):
-                raise self.fail(f"{key}.roots", f"expected a list, got {roots_in!r}")
-            roots: list[complex] = []
-            for i, root in enumerate(roots_in):
-                where = f"{key}.roots[{i}]"
-                if isinstance(root, list):
-                    if len(root) != 2:
-                        raise self.fail(where, f"a complex pair is [re, im], got {root!r}")
-                    re_part = self.number(root[0], where)
-                    im_part = self.number(root[1], where)
-                    roots += [complex(re_part, im_part), complex(re_part, -im_part)]
-                else:
-                    roots.append(complex(self.number(root, where)))
-            gain = self.number(value.get("gain", 1.0), f"{key}.gain")
-            poly = polynomials.from_roots(roots, gain)
-        poly = polynomials.trim(poly)
-        if not np.any(poly):
-            raise self.fail(key, "is the zero polynomial")
-        poly.setflags(write=False)
-        return poly
-
-    def signals(self, value: Any, key: str, count: int, *, actuator: bool) -> tuple[Signal, ...]:
-        if not isinstance(value, list) or len(value) != count:
-            n = "columns of model.G" if actuator else "rows of model.H"
-            raise self.fail(key, f"expected {count} [[{key}]] tables (one per {n}), got {value!r}")
+    def signals(self, tables: list[OutputTable], key: str, count: int, what: str) -> tuple[Signal, ...]:
+        if len(tables) != count:
+            raise self.fail(key, len(tables), f"{count} [[{key}]] tables (one per {what})",
+                            problem=f"{len(tables)} [[{key}]] tables")
         out = []
-        for i, table in enumerate(value):
+        for i, table in enumerate(tables):
             where = f"{key}[{i}]"
-            if not isinstance(table, Mapping):
-                raise self.fail(where, f"expected a table, got {table!r}")
-            lo = self.number(self.require(table, "min", where), f"{where}.min")
-            hi = self.number(self.require(table, "max", where), f"{where}.max")
-            trim_value = self.number(self.require(table, "trim", where), f"{where}.trim")
-            if not lo < hi:
-                raise self.fail(f"{where}.min", f"min {lo} must be below max {hi}")
-            if not lo <= trim_value <= hi:
-                raise self.fail(f"{where}.trim", f"trim {trim_value} is outside [min, max] = [{lo}, {hi}]")
-            rate = None
-            if actuator:
-                rate = self.number(
-                    self.require(table, "rate_limit_per_s", where), f"{where}.rate_limit_per_s", positive=True
-                )
-            out.append(
-                Signal(
-                    name=self.string(self.require(table, "name", where), f"{where}.name"),
-                    unit=self.string(self.require(table, "unit", where), f"{where}.unit"),
-                    model_unit=self.string(table.get("model_unit", table.get("unit")), f"{where}.model_unit"),
-                    per_model_unit=self.number(
-                        table.get("per_model_unit", 1.0), f"{where}.per_model_unit", positive=True
-                    ),
-                    trim=trim_value,
-                    min=lo,
-                    max=hi,
-                    rate_limit_per_s=rate,
-                    sign=str(table.get("sign", "")),
-                )
-            )
+            if not table.min < table.max:
+                raise self.fail(f"{where}.min", table.min, f"below max = {table.max}")
+            if not table.min <= table.trim <= table.max:
+                raise self.fail(f"{where}.trim", table.trim, f"within [min, max] = [{table.min}, {table.max}]")
+            out.append(Signal(
+                name=table.name,
+                unit=table.unit,
+                model_unit=table.unit if table.model_unit is None else table.model_unit,
+                per_model_unit=table.per_model_unit,
+                trim=table.trim,
+                min=table.min,
+                max=table.max,
+                rate_limit_per_s=getattr(table, "rate_limit_per_s", None),
+                sign=table.sign,
+            ))
         names = [s.name for s in out]
         if len(set(names)) != len(names):
-            raise self.fail(key, f"names must be unique, got {names}")
+            raise self.fail(key, names, "unique names", problem=f"names repeat: {names}")
         return tuple(out)
 
-    def channels(self, value: Any, outputs: tuple[Signal, ...]) -> tuple[ChannelChoice, ...]:
+    def channels(self, tables: list[ChannelTable], outputs: tuple[Signal, ...]) -> tuple[ChannelChoice, ...]:
         key = "design.channels"
-        if not isinstance(value, list) or len(value) != len(outputs):
-            raise self.fail(key, f"expected {len(outputs)} [[design.channels]] tables (one per output), got {value!r}")
+        if len(tables) != len(outputs):
+            raise self.fail(key, len(tables), f"{len(outputs)} [[design.channels]] tables (one per output)",
+                            problem=f"{len(tables)} [[design.channels]] tables")
         out = []
-        for i, (table, signal) in enumerate(zip(value, outputs)):
+        for i, (table, signal) in enumerate(zip(tables, outputs)):
             where = f"{key}[{i}]"
-            if not isinstance(table, Mapping):
-                raise self.fail(where, f"expected a table, got {table!r}")
-            output = self.string(self.require(table, "output", where), f"{where}.output")
-            if output != signal.name:
-                raise self.fail(f"{where}.output", f"{output!r} must name output {i}, {signal.name!r}")
-            k = self.number(self.require(table, "k", where), f"{where}.k")
-            if k == 0.0:
-                raise self.fail(f"{where}.k", "must be non-zero, got 0")
-            q = self.number(self.require(table, "q", where), f"{where}.q")
-            if q <= 0.0:
-                raise self.fail(f"{where}.q", f"output weight must be > 0 (Q positive definite), got {q!r}")
-            t = self.polynomial(self.require(table, "t", where), f"{where}.t")
+            if table.output != signal.name:
+                raise self.fail(f"{where}.output", table.output, f"{signal.name!r} (output {i}, in output order)")
+            if table.k == 0.0:
+                raise self.fail(f"{where}.k", table.k, "a non-zero number")
+            t = polynomial(table.t, f"{where}.t", source=self.source)
             if not polynomials.is_hurwitz(t):
-                roots = np.roots(t)
-                raise self.fail(
-                    f"{where}.t",
-                    f"must be Hurwitz (every root with negative real part); roots are {np.round(roots, 6).tolist()}",
-                )
-            out.append(
-                ChannelChoice(
-                    output=output,
-                    k=k,
-                    n=self.polynomial(self.require(table, "n", where), f"{where}.n"),
-                    d=self.polynomial(self.require(table, "d", where), f"{where}.d"),
-                    t=t,
-                    q=q,
-                )
-            )
+                raise self.fail(f"{where}.t", t.tolist(), "a Hurwitz polynomial (every root with negative real part)",
+                                problem=f"not Hurwitz: roots are {np.round(np.roots(t), 6).tolist()}")
+            n = polynomial(table.n, f"{where}.n", source=self.source)
+            d = polynomial(table.d, f"{where}.d", source=self.source)
+            out.append(ChannelChoice(output=table.output, k=table.k, n=n, d=d, t=t, q=table.q))
         return tuple(out)
 
-    def aircraft(self, data: Mapping[str, Any]) -> dict[str, Any]:
-        version = self.require(data, "format_version", "")
-        if version != FORMAT_VERSION:
-            raise self.fail("format_version", f"got {version!r}, this software reads {FORMAT_VERSION}")
-        name = self.string(self.require(data, "name", ""), "name")
-        if not all(c.isalnum() or c in "-_." for c in name):
-            raise self.fail("name", f"must be filename-safe (letters, digits, - _ .), got {name!r}")
-        model = self.require(data, "model", "")
-        if not isinstance(model, Mapping):
-            raise self.fail("model", f"expected a table, got {model!r}")
-        F = self.matrix(self.require(model, "F", "model"), "model.F", None, None)
+    def reference(self, table: ReferenceTable, size: int) -> None:
+        indices = [(f"reference.decoupler[{i}].entry[{j}]", v) for i, e in enumerate(table.decoupler)
+                   for j, v in enumerate(e.entry)]
+        indices += [(f"reference.{kind}[{i}].channel", e.channel) for kind in ("control", "output")
+                    for i, e in enumerate(getattr(table, kind))]
+        for key, index in indices:
+            if not 1 <= index <= size:
+                raise self.fail(key, index, f"an integer from 1 to {size} (1-based, as printed)")
+
+    def aircraft(self, table: AircraftTable) -> dict[str, Any]:
+        model = table.model
+        F = self.matrix(model.F, "model.F", (None, None))
         n = F.shape[0]
         if F.shape[1] != n:
-            raise self.fail("model.F", f"must be square, got {F.shape[0]}x{F.shape[1]}")
-        G = self.matrix(self.require(model, "G", "model"), "model.G", n, None)
+            raise self.fail("model.F", model.F, "a square matrix", problem=f"shape {F.shape[0]}x{F.shape[1]}")
+        G = self.matrix(model.G, "model.G", (n, None))
         m = G.shape[1]
-        H = self.matrix(self.require(model, "H", "model"), "model.H", m, n)
-        design = self.require(data, "design", "")
-        if not isinstance(design, Mapping):
-            raise self.fail("design", f"expected a table, got {design!r}")
-        outputs = self.signals(self.require(data, "outputs", ""), "outputs", m, actuator=False)
-        reference = data.get("reference", {})
-        simulator = data.get("simulator", {})
-        for key, table in (("reference", reference), ("simulator", simulator)):
-            if not isinstance(table, Mapping):
-                raise self.fail(key, f"expected a table, got {table!r}")
+        H = self.matrix(model.H, "model.H", (m, n))
+        outputs = self.signals(table.outputs, "outputs", m, "row of model.H")
+        self.reference(table.reference, m)
         return dict(
-            name=name,
-            description=str(data.get("description", "")),
+            name=table.name,
+            description=table.description,
             F=F,
             G=G,
             H=H,
-            state_names=self.names(self.require(model, "state_names", "model"), "model.state_names", n),
-            state_units=self.names(self.require(model, "state_units", "model"), "model.state_units", n),
-            inputs=self.signals(self.require(data, "inputs", ""), "inputs", m, actuator=True),
+            state_names=self.names(model.state_names, "model.state_names", n),
+            state_units=self.names(model.state_units, "model.state_units", n),
+            inputs=self.signals(table.inputs, "inputs", m, "column of model.G"),
             outputs=outputs,
-            channels=self.channels(self.require(design, "channels", "design"), outputs),
-            reference=reference,
-            simulator=simulator,
+            channels=self.channels(table.design.channels, outputs),
         )

@@ -28,18 +28,27 @@ from __future__ import annotations
 
 import hashlib
 import json
-import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from importlib import metadata
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Annotated, Any, Literal
 
+import msgspec
 import numpy as np
 
-from design.aircraft_file import Signal
+from design.aircraft_file import Signal, matrix
 from design.discretize import RATE_RANGE_HZ
-from design.errors import ControllerFileError
+from design.errors import MISSING, ControllerFileError
+from design.files import (
+    Finite,
+    NonEmpty,
+    Positive,
+    Table,
+    decode,
+    parse_json,
+    read_text,
+)
 
 if TYPE_CHECKING:
     from design.pipeline import ControllerDesign
@@ -49,6 +58,93 @@ FORMAT_VERSION = 1
 DISCRETIZATION_METHOD = "tustin"
 #: Relative tolerance of the ``dt_s == 1 / rate_hz`` consistency check.
 DT_CONSISTENCY_RTOL = 1e-9
+
+
+# The document's layout (what the reader takes; the writer is controller_document).
+Matrix = list[list[Finite]]
+Coefficients = list[Finite]
+
+
+class SignalEntry(Table):
+    """An entry of ``inputs`` (a measured output)."""
+
+    name: NonEmpty
+    unit: str
+    per_model_unit: Positive
+    trim: Finite
+    min: Finite
+    max: Finite
+    model_unit: str | None = None
+    sign: str = ""
+
+
+class ActuatorEntry(SignalEntry, kw_only=True):
+    """An entry of ``outputs`` (an actuator)."""
+
+    rate_limit_per_s: Positive
+
+
+class Realization(Table):
+    """``continuous``: ``A, B, C, D``."""
+
+    A: Matrix
+    B: Matrix
+    C: Matrix
+    D: Matrix
+
+
+class DiscreteRealization(Realization, kw_only=True):
+    """``discrete``: ``A, B, C, D`` for ``dt_s`` by ``method``."""
+
+    dt_s: Positive
+    method: Literal["tustin"]
+    prewarp_rad_s: Positive | None
+
+
+class PlantEntry(Table):
+    """``design.plant``: the linear plant in model units."""
+
+    F: Matrix
+    G: Matrix
+    H: Matrix
+    state_names: list[str]
+    state_units: list[str]
+    delta: Coefficients
+    det_G0: Coefficients
+
+
+class DesignEntry(Table):
+    """``design``: the designer's inputs and the intermediate results (kept as written)."""
+
+    plant: PlantEntry
+    decoupler: list[Any]
+    channels: list[dict[str, Any]]
+    tolerances: dict[str, Any]
+
+
+class AircraftEntry(Table):
+    """``aircraft``: which aircraft file the controller was designed from."""
+
+    name: str
+    source: str
+    text_sha256: str
+
+
+class ControllerDocument(Table):
+    """The whole document."""
+
+    format: str
+    format_version: int
+    sha256: str
+    software_version: str
+    aircraft: AircraftEntry
+    inputs: Annotated[list[SignalEntry], msgspec.Meta(min_length=1)]
+    outputs: Annotated[list[ActuatorEntry], msgspec.Meta(min_length=1)]
+    rate_hz: Positive
+    continuous: Realization
+    discrete: DiscreteRealization
+    design: DesignEntry
+    predicted: dict[str, Any]
 
 
 @dataclass(frozen=True)
@@ -94,7 +190,7 @@ def canonical_json(document: Mapping[str, Any]) -> str:
     try:
         return json.dumps(document, sort_keys=True, separators=(",", ":"), ensure_ascii=True, allow_nan=False)
     except (TypeError, ValueError) as exc:
-        raise ControllerFileError(f"controller document is not plain JSON: {exc}") from exc
+        raise ControllerFileError("<controller document>", "", problem=f"not plain JSON: {exc}") from exc
 
 
 def content_hash(document: Mapping[str, Any]) -> str:
@@ -225,168 +321,115 @@ def write_controller_file(path: str | Path, document: Mapping[str, Any], *, over
     text = json.dumps(document, sort_keys=True, indent=2, allow_nan=False) + "\n"
     parse_controller_document(text, source=str(path))
     if path.exists() and not overwrite:
-        raise ControllerFileError(f"{str(path)!r} exists; pass overwrite=True (--force on the command line) to replace it")
+        raise ControllerFileError(str(path), "", problem="exists; pass overwrite=True (--force on the command line) to replace it")
     try:
         with path.open("w" if overwrite else "x", encoding="utf-8") as handle:
             handle.write(text)
     except FileExistsError as exc:
-        raise ControllerFileError(f"{str(path)!r} appeared while writing; not overwritten") from exc
+        raise ControllerFileError(str(path), "", problem="appeared while writing; not overwritten") from exc
     except OSError as exc:
-        raise ControllerFileError(f"cannot write controller file {str(path)!r}: {exc.strerror}") from exc
+        raise ControllerFileError(str(path), "", problem=f"cannot write controller file: {exc.strerror}") from exc
     return path
 
 
 def read_controller_file(path: str | Path) -> ControllerFile:
     """Read and validate a controller file from disk."""
-    path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise ControllerFileError(f"cannot read controller file {str(path)!r}: {exc.strerror}") from exc
-    return parse_controller_document(text, source=str(path))
+    return parse_controller_document(read_text(path, error=ControllerFileError, kind="controller file"), source=str(path))
 
 
 def parse_controller_document(text: str, *, source: str) -> ControllerFile:
     """Parse and validate the JSON text of a controller file (format, version, hash, shapes)."""
-    try:
-        document = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise ControllerFileError(f"{source}: not valid JSON: {exc}") from exc
-    return _Reader(source).controller(document)
+    return _Reader(source).controller(parse_json(text, source=source, error=ControllerFileError))
 
 
 class _Reader:
-    """Checks a decoded document; every message names the key, the value seen and what is allowed."""
+    """Checks a decoded document: the header first, then the layout (msgspec), then the shapes."""
 
     def __init__(self, source: str) -> None:
         self.source = source
 
-    def fail(self, key: str, message: str) -> ControllerFileError:
-        return ControllerFileError(f"{self.source}: {key}: {message}")
+    def fail(self, key: str, value: Any, allowed: str, problem: str | None = None) -> ControllerFileError:
+        return ControllerFileError(self.source, key, value, allowed, problem=problem)
 
-    def get(self, table: Any, key: str, where: str) -> Any:
-        if not isinstance(table, Mapping):
-            raise self.fail(where or "document", f"expected an object, got {type(table).__name__}")
-        if key not in table:
-            raise self.fail(f"{where}.{key}" if where else key, "missing (required)")
-        return table[key]
-
-    def number(self, value: Any, key: str, *, positive: bool = False) -> float:
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-            raise self.fail(key, f"expected a finite number, got {value!r}")
-        if positive and value <= 0:
-            raise self.fail(key, f"must be > 0, got {value!r}")
-        return float(value)
-
-    def matrix(self, value: Any, key: str, shape: tuple[int | None, int | None]) -> np.ndarray:
-        if not isinstance(value, list) or not all(isinstance(r, list) for r in value):
-            raise self.fail(key, "expected a list of rows")
-        widths = {len(r) for r in value}
-        if len(widths) > 1:
-            raise self.fail(key, f"rows have different lengths {sorted(widths)}")
-        got = (len(value), widths.pop() if widths else 0)
-        want = tuple(g if w is None else w for g, w in zip(got, shape))
-        if got != want:
-            raise self.fail(key, f"shape {got[0]}x{got[1]}, expected {want[0]}x{want[1]}")
-        out = np.array([[self.number(x, f"{key}[{i}][{j}]") for j, x in enumerate(r)] for i, r in enumerate(value)],
-                       dtype=float).reshape(got)
-        out.setflags(write=False)
-        return out
-
-    def signals(self, value: Any, key: str, *, actuator: bool) -> tuple[Signal, ...]:
-        if not isinstance(value, list) or not value:
-            raise self.fail(key, f"expected a non-empty list of signals, got {value!r}")
-        out = []
-        for i, entry in enumerate(value):
-            where = f"{key}[{i}]"
-            name = self.get(entry, "name", where)
-            if not isinstance(name, str) or not name:
-                raise self.fail(f"{where}.name", f"expected a non-empty string, got {name!r}")
-            rate = None
-            if actuator:
-                rate = self.number(self.get(entry, "rate_limit_per_s", where), f"{where}.rate_limit_per_s", positive=True)
-            out.append(
-                Signal(
-                    name=name,
-                    unit=str(self.get(entry, "unit", where)),
-                    model_unit=str(entry.get("model_unit", entry["unit"])),
-                    per_model_unit=self.number(self.get(entry, "per_model_unit", where), f"{where}.per_model_unit", positive=True),
-                    trim=self.number(self.get(entry, "trim", where), f"{where}.trim"),
-                    min=self.number(self.get(entry, "min", where), f"{where}.min"),
-                    max=self.number(self.get(entry, "max", where), f"{where}.max"),
-                    rate_limit_per_s=rate,
-                    sign=str(entry.get("sign", "")),
-                )
-            )
-        return tuple(out)
-
-    def controller(self, document: Any) -> ControllerFile:
-        fmt = self.get(document, "format", "")
+    def header(self, document: Any) -> str:
+        """Check format, version and hash before the layout (another version may have another layout)."""
+        if not isinstance(document, dict):
+            raise self.fail("", document, "a JSON object", problem=f"the document is a {type(document).__name__}")
+        fmt = document.get("format", MISSING)
         if fmt != FORMAT:
-            raise self.fail("format", f"got {fmt!r}, expected {FORMAT!r}")
-        version = self.get(document, "format_version", "")
+            raise self.fail("format", fmt, repr(FORMAT))
+        version = document.get("format_version", MISSING)
         if version != FORMAT_VERSION:
-            raise self.fail("format_version", f"got {version!r}, this software reads {FORMAT_VERSION}")
-        stated = self.get(document, "sha256", "")
+            raise self.fail("format_version", version, str(FORMAT_VERSION),
+                            problem=None if version is MISSING else f"got {version!r}, this software reads {FORMAT_VERSION}")
+        stated = document.get("sha256", MISSING)
         actual = content_hash(document)
         if stated != actual:
             raise self.fail(
-                "sha256",
+                "sha256", stated, f"the hash of the content, {actual!r}",
+                problem=None if stated is MISSING else
                 f"file says {stated!r} but its content hashes to {actual!r}: the file was edited or damaged",
             )
-        inputs = self.signals(self.get(document, "inputs", ""), "inputs", actuator=False)
-        outputs = self.signals(self.get(document, "outputs", ""), "outputs", actuator=True)
-        rate_hz = self.number(self.get(document, "rate_hz", ""), "rate_hz", positive=True)
+        return actual
+
+    def realization(self, table: Realization, kind: str, ny: int, nu: int) -> tuple[np.ndarray, ...]:
+        A = matrix(table.A, f"{kind}.A", (None, None), source=self.source, error=ControllerFileError)
+        n = A.shape[0]
+        if A.shape[1] != n:
+            raise self.fail(f"{kind}.A", table.A, "a square matrix", problem=f"shape {A.shape[0]}x{A.shape[1]}")
+        return (
+            A,
+            matrix(table.B, f"{kind}.B", (n, ny), source=self.source, error=ControllerFileError),
+            matrix(table.C, f"{kind}.C", (nu, n), source=self.source, error=ControllerFileError),
+            matrix(table.D, f"{kind}.D", (nu, ny), source=self.source, error=ControllerFileError),
+        )
+
+    def controller(self, document: Any) -> ControllerFile:
+        sha256 = self.header(document)
+        doc = decode(document, ControllerDocument, source=self.source, error=ControllerFileError)
+        inputs = tuple(_signal_of(entry) for entry in doc.inputs)
+        outputs = tuple(_signal_of(entry) for entry in doc.outputs)
         lo, hi = RATE_RANGE_HZ
-        if not lo <= rate_hz <= hi:
-            raise self.fail("rate_hz", f"{rate_hz!r} is outside {lo:g}..{hi:g} Hz")
+        if not lo <= doc.rate_hz <= hi:
+            raise self.fail("rate_hz", doc.rate_hz, f"{lo:g}..{hi:g} Hz")
         ny, nu = len(inputs), len(outputs)
-        realizations = {}
-        for kind in ("continuous", "discrete"):
-            table = self.get(document, kind, "")
-            A = self.matrix(self.get(table, "A", kind), f"{kind}.A", (None, None))
-            n = A.shape[0]
-            if A.shape[1] != n:
-                raise self.fail(f"{kind}.A", f"must be square, got {A.shape[0]}x{A.shape[1]}")
-            realizations[kind] = (
-                A,
-                self.matrix(self.get(table, "B", kind), f"{kind}.B", (n, ny)),
-                self.matrix(self.get(table, "C", kind), f"{kind}.C", (nu, n)),
-                self.matrix(self.get(table, "D", kind), f"{kind}.D", (nu, ny)),
-            )
-        discrete = document["discrete"]
-        dt_s = self.number(self.get(discrete, "dt_s", "discrete"), "discrete.dt_s", positive=True)
-        if abs(dt_s * rate_hz - 1.0) > DT_CONSISTENCY_RTOL:
-            raise self.fail("discrete.dt_s", f"{dt_s!r} is not 1 / rate_hz = {1.0 / rate_hz!r}")
-        method = self.get(discrete, "method", "discrete")
-        if method != DISCRETIZATION_METHOD:
-            raise self.fail("discrete.method", f"got {method!r}, this software reads {DISCRETIZATION_METHOD!r}")
-        prewarp = self.get(discrete, "prewarp_rad_s", "discrete")
-        if prewarp is not None:
-            prewarp = self.number(prewarp, "discrete.prewarp_rad_s", positive=True)
-        plant = self.get(self.get(document, "design", ""), "plant", "design")
-        F = self.matrix(self.get(plant, "F", "design.plant"), "design.plant.F", (None, None))
-        n_plant = F.shape[0]
-        if F.shape[1] != n_plant:
-            raise self.fail("design.plant.F", f"must be square, got {F.shape[0]}x{F.shape[1]}")
-        G = self.matrix(self.get(plant, "G", "design.plant"), "design.plant.G", (n_plant, nu))
-        H = self.matrix(self.get(plant, "H", "design.plant"), "design.plant.H", (ny, n_plant))
-        aircraft = self.get(document, "aircraft", "")
-        name = self.get(aircraft, "name", "aircraft")
-        A, B, C, D = realizations["discrete"]
-        Ac, Bc, Cc, Dc = realizations["continuous"]
+        A, B, C, D = self.realization(doc.discrete, "discrete", ny, nu)
+        Ac, Bc, Cc, Dc = self.realization(doc.continuous, "continuous", ny, nu)
+        dt_s = doc.discrete.dt_s
+        if abs(dt_s * doc.rate_hz - 1.0) > DT_CONSISTENCY_RTOL:
+            raise self.fail("discrete.dt_s", dt_s, f"1 / rate_hz = {1.0 / doc.rate_hz!r}")
+        plant = doc.design.plant
+        F = matrix(plant.F, "design.plant.F", (None, None), source=self.source, error=ControllerFileError)
+        if F.shape[1] != F.shape[0]:
+            raise self.fail("design.plant.F", plant.F, "a square matrix", problem=f"shape {F.shape[0]}x{F.shape[1]}")
+        G = matrix(plant.G, "design.plant.G", (F.shape[0], nu), source=self.source, error=ControllerFileError)
+        H = matrix(plant.H, "design.plant.H", (ny, F.shape[0]), source=self.source, error=ControllerFileError)
         return ControllerFile(
-            sha256=stated,
-            format_version=version,
-            rate_hz=rate_hz,
+            sha256=sha256,
+            format_version=doc.format_version,
+            rate_hz=doc.rate_hz,
             dt_s=dt_s,
-            prewarp_rad_s=prewarp,
+            prewarp_rad_s=doc.discrete.prewarp_rad_s,
             A=A, B=B, C=C, D=D,
             Ac=Ac, Bc=Bc, Cc=Cc, Dc=Dc,
             inputs=inputs,
             outputs=outputs,
             plant_F=F, plant_G=G, plant_H=H,
-            aircraft_name=str(name),
+            aircraft_name=doc.aircraft.name,
             source=self.source,
             document=document,
         )
+
+
+def _signal_of(entry: SignalEntry) -> Signal:
+    return Signal(
+        name=entry.name,
+        unit=entry.unit,
+        model_unit=entry.unit if entry.model_unit is None else entry.model_unit,
+        per_model_unit=entry.per_model_unit,
+        trim=entry.trim,
+        min=entry.min,
+        max=entry.max,
+        rate_limit_per_s=getattr(entry, "rate_limit_per_s", None),
+        sign=entry.sign,
+    )

@@ -1,7 +1,8 @@
 """Printed reference values against the computed design, digit by digit.
 
 The aircraft file's ``[reference]`` table holds printed values as strings
-(so the printed digits are known), grouped as printed rational functions:
+(so the printed digits are known), grouped as printed rational functions
+(validated when the file is read, :class:`design.aircraft_file.ReferenceTable`):
 
 * ``[[reference.decoupler]]``: ``entry = [row, col]`` (1-based), ``gain``,
   monic ``numerator``, ``denominator_roots`` — an entry of ``N(s)`` (24);
@@ -25,15 +26,14 @@ row carries the residual of (6), saying so.
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
-from decimal import Decimal, InvalidOperation
-from typing import TYPE_CHECKING, Any
+from decimal import Decimal
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from design import polynomials
-from design.errors import AircraftFileError
 
 if TYPE_CHECKING:
     from design.pipeline import ControllerDesign
@@ -78,32 +78,6 @@ def agreeing_digits(printed: str, computed: float) -> int:
         if f"{value:.{k - 1}e}" == f"{computed:.{k - 1}e}":
             return k
     return 0
-
-
-def _strings(table: Mapping[str, Any], key: str, where: str) -> list[str]:
-    value = table.get(key)
-    if not isinstance(value, list) or not value or not all(isinstance(v, str) for v in value):
-        raise AircraftFileError(f"{where}.{key}: expected a non-empty list of numbers written as strings, got {value!r}")
-    for v in value:
-        _decimal(v, f"{where}.{key}")
-    return value
-
-
-def _decimal(text: Any, where: str) -> str:
-    if not isinstance(text, str):
-        raise AircraftFileError(f"{where}: expected a number written as a string (to keep its printed digits), got {text!r}")
-    try:
-        Decimal(text)
-    except InvalidOperation as exc:
-        raise AircraftFileError(f"{where}: {text!r} is not a decimal number") from exc
-    return text
-
-
-def _index(table: Mapping[str, Any], key: str, where: str, size: int) -> int:
-    value = table.get(key)
-    if isinstance(value, bool) or not isinstance(value, int) or not 1 <= value <= size:
-        raise AircraftFileError(f"{where}.{key}: expected an integer 1..{size}, got {value!r}")
-    return value - 1
 
 
 def _rows(
@@ -158,19 +132,13 @@ def compare_with_reference(design: ControllerDesign) -> tuple[ReferenceRow, ...]
         return ()
     mul, add, mirror = polynomials.multiply, polynomials.add, polynomials.mirror
     rel = polynomials.relative_residual
-    size = design.transfer.size
     aircraft = design.aircraft
     rows: list[ReferenceRow] = []
-    for idx, table in enumerate(reference.get("decoupler", [])):
-        where = f"reference.decoupler[{idx}]"
-        entry = table.get("entry")
-        if not isinstance(entry, list) or len(entry) != 2:
-            raise AircraftFileError(f"{where}.entry: expected [row, column], got {entry!r}")
-        i = _index({"row": entry[0]}, "row", f"{where}.entry", size)
-        j = _index({"col": entry[1]}, "col", f"{where}.entry", size)
-        gain_text = _decimal(table.get("gain"), f"{where}.gain")
-        num_texts = _strings(table, "numerator", where)
-        den_roots = [float(_decimal(r, f"{where}.denominator_roots")) for r in table.get("denominator_roots", [])]
+    for table in reference.get("decoupler", []):
+        i, j = (index - 1 for index in table["entry"])
+        gain_text = table["gain"]
+        num_texts = table["numerator"]
+        den_roots = [float(r) for r in table.get("denominator_roots", [])]
         computed = design.decoupler[i][j]
         gain = computed.num[0]
         choice = aircraft.channels[j]
@@ -197,20 +165,11 @@ def compare_with_reference(design: ControllerDesign) -> tuple[ReferenceRow, ...]
             )
         )
     control = {}
-    for idx, table in enumerate(reference.get("control", [])):
-        where = f"reference.control[{idx}]"
-        control[_index(table, "channel", where, size)] = (
-            _decimal(table.get("gain"), f"{where}.gain"),
-            _strings(table, "numerator", where),
-            _strings(table, "denominator", where),
-        )
+    for table in reference.get("control", []):
+        control[table["channel"] - 1] = (table["gain"], table["numerator"], table["denominator"])
     output = {}
-    for idx, table in enumerate(reference.get("output", [])):
-        where = f"reference.output[{idx}]"
-        output[_index(table, "channel", where, size)] = (
-            _strings(table, "numerator", where),
-            _strings(table, "denominator", where),
-        )
+    for table in reference.get("output", []):
+        output[table["channel"] - 1] = (table["numerator"], table["denominator"])
     for i, channel in enumerate(design.channels):
         plant = channel.plant
         psi, m, t, q = plant.psi, plant.m, plant.t, plant.q

@@ -25,20 +25,23 @@ def test_paper_file_reads_the_papers_model() -> None:
 
 
 @pytest.mark.parametrize(
-    ("old", "new", "needle"),
+    ("old", "new", "key", "allowed"),
     [
-        ('q = 50.0\n\n[[design.channels]]', 'q = -50.0\n\n[[design.channels]]', "design.channels[0].q"),
-        ("t = { roots = [-0.1] }", "t = { roots = [0.1] }", "design.channels[0].t: must be Hurwitz"),
-        ("  [0.0, 0.0, 0.0, 1.0],\n]", "  [0.0, 0.0, 1.0],\n]", "model.H"),
-        ('name = "airspeed"\n', "", "outputs[0].name: missing"),
-        ("format_version = 1", "format_version = 7", "format_version"),
+        ('q = 50.0\n\n[[design.channels]]', 'q = -50.0\n\n[[design.channels]]', "design.channels[0].q", "> 0"),
+        ("t = { roots = [-0.1] }", "t = { roots = [0.1] }", "design.channels[0].t", "Hurwitz"),
+        ("  [0.0, 0.0, 0.0, 1.0],\n]", "  [0.0, 0.0, 1.0],\n]", "model.H", "rows of equal length"),
+        ('name = "airspeed"\n', "", "outputs[0].name", "a non-empty string"),
+        ("format_version = 1", "format_version = 7", "format_version", "1 (the format this software reads)"),
     ],
 )
-def test_invalid_files_are_refused_with_the_key_named(old: str, new: str, needle: str) -> None:
+def test_invalid_files_are_refused_with_the_key_named(old: str, new: str, key: str, allowed: str) -> None:
     text = _paper_text()
     assert old in text
-    with pytest.raises(AircraftFileError, match=needle.replace("[", r"\[").replace("]", r"\]")):
+    with pytest.raises(AircraftFileError) as caught:
         parse_aircraft(text.replace(old, new, 1), source="paper-mutated.toml")
+    assert caught.value.file == "paper-mutated.toml" and caught.value.key == key
+    assert allowed in caught.value.allowed
+    assert str(caught.value).startswith(f"paper-mutated.toml: {key}: ")
 
 
 @pytest.mark.parametrize("name", ["paper", "navion"])
@@ -56,5 +59,6 @@ def test_unknown_builtin_aircraft_lists_the_shipped_ones() -> None:
 
 def test_matrix_with_a_non_number_is_refused() -> None:
     text = _paper_text().replace("[-0.0097,   0.0016", '[-0.0097,   "x"', 1)
-    with pytest.raises(AircraftFileError, match=r"model.F\[0\]\[1\]: expected a number, got 'x'"):
+    with pytest.raises(AircraftFileError, match=r"model.F\[0\]\[1\]: got 'x'; allowed: a finite number") as caught:
         parse_aircraft(text, source="paper-mutated.toml")
+    assert (caught.value.key, caught.value.value, caught.value.allowed) == ("model.F[0][1]", "x", "a finite number")

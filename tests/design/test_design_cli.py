@@ -37,4 +37,4 @@ def test_bad_rate_and_bad_file_exit_with_an_error(tmp_path: Path, capsys) -> Non
     bad = tmp_path / "bad.toml"
     bad.write_text(builtin_aircraft_path("paper").read_text().replace("q = 50.0", "q = -1.0", 1))
     assert main(["design", str(bad)]) == 2
-    assert "design.channels[0].q: output weight must be > 0" in capsys.readouterr().err
+    assert "bad.toml: design.channels[0].q: got -1.0; allowed: a finite number > 0 (the output weight" in capsys.readouterr().err

@@ -80,8 +80,9 @@ def test_rehashed_document_with_a_wrong_shape_is_refused(paper_document) -> None
         d["discrete"]["B"] = d["discrete"]["B"][:-1]
         d["sha256"] = content_hash(d)
 
-    with pytest.raises(ControllerFileError, match=r"discrete.B: shape 7x2, expected 8x2"):
+    with pytest.raises(ControllerFileError, match=r"x.json: discrete.B: shape 7x2; allowed: a 8x2 matrix") as caught:
         parse_controller_document(_edited(paper_document, edit), source="x.json")
+    assert (caught.value.file, caught.value.key, caught.value.allowed) == ("x.json", "discrete.B", "a 8x2 matrix")
 
 
 def test_not_json_is_refused() -> None:
