@@ -39,14 +39,22 @@ base airspeed (see :mod:`autopilot.bridge`).
 
 from __future__ import annotations
 
-import math
-import tomllib
-from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
-from autopilot.errors import ConfigError
+import msgspec
+
+from autopilot.errors import ConfigFileError
+from design.files import (
+    Finite,
+    NonEmpty,
+    NonNegative,
+    Positive,
+    Table,
+    decode,
+    parse_toml,
+    read_text,
+)
 
 KINDS = ("step", "ramp", "doublet")
 #: Scenario channel tables, in the controller's input order (airspeed, pitch).
@@ -112,95 +120,81 @@ class Scenario:
         )
 
 
-def _fail(source: str, key: str, value: Any, allowed: str) -> ConfigError:
-    return ConfigError(f"{source}: {key}: got {value!r}, allowed: {allowed}")
+class StepTable(Table, tag_field="kind", tag="step"):
+    """``kind = "step"``: ``+delta`` from ``at_s`` on."""
+
+    at_s: NonNegative
+    delta: Finite
 
 
-def _number(source: str, key: str, value: Any, *, positive: bool = False, nonneg: bool = False) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise _fail(source, key, value, "a finite number")
-    if positive and value <= 0:
-        raise _fail(source, key, value, "a number > 0")
-    if nonneg and value < 0:
-        raise _fail(source, key, value, "a number >= 0")
-    return float(value)
+class RampTable(Table, tag_field="kind", tag="ramp"):
+    """``kind = "ramp"``: 0 -> ``delta`` linearly over ``duration_s``."""
+
+    at_s: NonNegative
+    duration_s: Positive
+    delta: Finite
 
 
-def _segment(source: str, key: str, entry: Any) -> Segment:
-    if not isinstance(entry, Mapping):
-        raise _fail(source, key, entry, "a table")
-    kind = entry.get("kind")
-    if kind not in KINDS:
-        raise _fail(source, f"{key}.kind", kind, " or ".join(repr(k) for k in KINDS))
-    size_key = "amplitude" if kind == "doublet" else "delta"
-    allowed = {"kind", "at_s", size_key} | ({"duration_s"} if kind != "step" else set())
-    unknown = set(entry) - allowed
-    if unknown:
-        raise ConfigError(f"{source}: {key}: unknown key(s) {sorted(unknown)} for kind {kind!r}; allowed: {sorted(allowed)}")
-    for needed in allowed - {"kind"}:
-        if needed not in entry:
-            raise ConfigError(f"{source}: {key}.{needed}: missing (required for kind {kind!r})")
-    return Segment(
-        kind=kind,
-        at_s=_number(source, f"{key}.at_s", entry["at_s"], nonneg=True),
-        size=_number(source, f"{key}.{size_key}", entry[size_key]),
-        duration_s=(
-            _number(source, f"{key}.duration_s", entry["duration_s"], positive=True) if kind != "step" else 0.0
-        ),
-    )
+class DoubletTable(Table, tag_field="kind", tag="doublet"):
+    """``kind = "doublet"``: ``+amplitude`` for ``duration_s``, then ``-amplitude`` for ``duration_s``."""
+
+    at_s: NonNegative
+    duration_s: Positive
+    amplitude: Finite
+
+
+SegmentTable = StepTable | RampTable | DoubletTable
+
+
+class BaseTable(Table):
+    """``[base]``: the base setpoints, engineering units (default: the controller's trim)."""
+
+    airspeed_m_s: Finite | None = None
+    pitch_rad: Finite | None = None
+
+
+class DisturbanceTable(Table):
+    """One ``[[disturbance]]``: the paper's impulse e0 (3), model units * s per channel."""
+
+    at_s: NonNegative
+    e0: list[Finite]
+
+
+class ScenarioTable(Table):
+    """The whole scenario file."""
+
+    duration_s: Positive
+    name: NonEmpty | None = None
+    base: BaseTable = msgspec.field(default_factory=BaseTable)
+    airspeed_m_s: list[SegmentTable] = msgspec.field(default_factory=list)
+    pitch_rad: list[SegmentTable] = msgspec.field(default_factory=list)
+    disturbance: list[DisturbanceTable] = msgspec.field(default_factory=list)
+
+
+def _segment(table: SegmentTable) -> Segment:
+    if isinstance(table, DoubletTable):
+        return Segment(kind="doublet", at_s=table.at_s, size=table.amplitude, duration_s=table.duration_s)
+    if isinstance(table, RampTable):
+        return Segment(kind="ramp", at_s=table.at_s, size=table.delta, duration_s=table.duration_s)
+    return Segment(kind="step", at_s=table.at_s, size=table.delta)
 
 
 def parse_scenario_toml(text: str, *, source: str = "<scenario>", channels: int = 2) -> Scenario:
     """Parse and validate the TOML text of a scenario file."""
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{source}: not valid TOML: {exc}") from exc
-    known = {"name", "duration_s", "base", "disturbance", *CHANNEL_KEYS}
-    unknown = set(data) - known
-    if unknown:
-        raise ConfigError(f"{source}: unknown key(s) {sorted(unknown)}; known: {sorted(known)}")
-    name = data.get("name", Path(source).stem)
-    if not isinstance(name, str) or not name:
-        raise _fail(source, "name", name, "a non-empty string")
-    if "duration_s" not in data:
-        raise ConfigError(f"{source}: duration_s: missing (required)")
-    duration_s = _number(source, "duration_s", data["duration_s"], positive=True)
-    base_table = data.get("base", {})
-    if not isinstance(base_table, Mapping) or set(base_table) - set(CHANNEL_KEYS):
-        raise _fail(source, "base", base_table, f"a table with keys {list(CHANNEL_KEYS)}")
-    base = tuple(
-        _number(source, f"base.{k}", base_table[k]) if k in base_table else None for k in CHANNEL_KEYS
-    )
-    segments = []
-    for key in CHANNEL_KEYS:
-        entries = data.get(key, [])
-        if not isinstance(entries, list):
-            raise _fail(source, key, entries, f"an array of tables [[{key}]]")
-        segments.append(tuple(_segment(source, f"{key}[{i}]", e) for i, e in enumerate(entries)))
-    disturbances = []
-    entries = data.get("disturbance", [])
-    if not isinstance(entries, list):
-        raise _fail(source, "disturbance", entries, "an array of tables [[disturbance]]")
-    for i, entry in enumerate(entries):
-        key = f"disturbance[{i}]"
-        if not isinstance(entry, Mapping) or set(entry) != {"at_s", "e0"}:
-            raise _fail(source, key, entry, "a table with exactly at_s and e0")
-        e0 = entry["e0"]
-        if not isinstance(e0, list) or len(e0) != channels:
-            raise _fail(source, f"{key}.e0", e0, f"a list of {channels} numbers (model units * s)")
-        disturbances.append(
-            Disturbance(
-                at_s=_number(source, f"{key}.at_s", entry["at_s"], nonneg=True),
-                e0=tuple(_number(source, f"{key}.e0[{j}]", v) for j, v in enumerate(e0)),
-            )
-        )
+    data = parse_toml(text, source=source, error=ConfigFileError)
+    table = decode(data, ScenarioTable, source=source, error=ConfigFileError)
+    for i, entry in enumerate(table.disturbance):
+        if len(entry.e0) != channels:
+            raise ConfigFileError(source, f"disturbance[{i}].e0", entry.e0,
+                                  f"an array of {channels} numbers (model units * s, one per channel)")
     return Scenario(
-        name=name,
-        duration_s=duration_s,
-        base=base,
-        segments=tuple(segments),
-        disturbances=tuple(sorted(disturbances, key=lambda d: d.at_s)),
+        name=Path(source).stem if table.name is None else table.name,
+        duration_s=table.duration_s,
+        base=tuple(getattr(table.base, key) for key in CHANNEL_KEYS),
+        segments=tuple(tuple(_segment(seg) for seg in getattr(table, key)) for key in CHANNEL_KEYS),
+        disturbances=tuple(
+            sorted((Disturbance(at_s=d.at_s, e0=tuple(d.e0)) for d in table.disturbance), key=lambda d: d.at_s)
+        ),
         text=text,
     )
 
@@ -212,9 +206,4 @@ def default_scenario_path() -> Path:
 
 def read_scenario_file(path: str | Path) -> Scenario:
     """Read and validate a scenario file from disk."""
-    path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise ConfigError(f"cannot read scenario file {str(path)!r}: {exc.strerror}") from exc
-    return parse_scenario_toml(text, source=str(path))
+    return parse_scenario_toml(read_text(path, error=ConfigFileError, kind="scenario file"), source=str(path))

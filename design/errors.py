@@ -14,7 +14,9 @@ Hierarchy::
 Other packages subclass :class:`FileError` for their own files
 (``autopilot.errors.ConfigFileError``, ``hil.errors.SimFileError``), so a
 caller catching the package's base error still catches them, and a caller
-wanting the structured fields catches :class:`FileError`.
+wanting the structured fields catches :class:`FileError`. ``FileError`` comes
+first among such a subclass's bases: its ``__init__`` must be found before
+that of a built-in such as ``RuntimeError``.
 
 Messages say what was wrong, the value seen, and what is allowed.
 """

@@ -157,13 +157,13 @@ def _translate(message: str, data: Any, type_: Any, *, source: str, at: str, err
     what, path = match.group("what"), match.group("path") or "$"
     key, value, info = at, data, mi.type_info(type_)
     for seg in _SEGMENT.finditer(path[1:]):
-        info = _pick(info, value)
         name, index = seg.group(1), seg.group(2)
         if index is not None:
-            key, value, info = join(key, int(index)), _item(value, int(index)), _item_info(info, int(index))
+            key, value, info = join(key, int(index)), _item(value, int(index)), _item_info(_pick(info, value), int(index))
         elif name is not None:
             key, value, info = join(key, name), _get(value, name), _field_info(info, name, value)
         else:
+            info = _pick(info, value)
             dict_key = _failing_dict_key(value, info)
             key, value, info = join(key, dict_key), _get(value, dict_key), _value_info(info)
     unknown = re.match(r"Object contains unknown field `(.*)`$", what, re.DOTALL)
@@ -174,7 +174,7 @@ def _translate(message: str, data: Any, type_: Any, *, source: str, at: str, err
     missing = re.match(r"Object missing required field `(.*)`$", what, re.DOTALL)
     if missing:
         name = missing.group(1)
-        field_info = _field_info(_pick(info, value), name, value)
+        field_info = _field_info(info, name, value)
         return error(source, join(key, name), MISSING, describe(field_info) if field_info else "")
     return error(source, key, value, describe(info) if info is not None else what)
 
@@ -210,21 +210,25 @@ def _pick(info: Any, value: Any) -> Any:
 
 
 def _struct_keys(info: Any) -> list[str]:
-    return [f.encode_name for f in info.fields] if isinstance(info, mi.StructType) else []
+    if not isinstance(info, mi.StructType):
+        return []
+    return ([info.tag_field] if info.tag_field else []) + [f.encode_name for f in info.fields]
 
 
 def _field_info(info: Any, name: str, value: Any) -> Any:
-    info = _pick(info, value)
+    """The type of key ``name`` of a table of type ``info`` holding ``value``."""
+    info = _unwrap(info)
+    if isinstance(info, mi.UnionType):
+        tagged = [_unwrap(t) for t in info.types if isinstance(_unwrap(t), mi.StructType) and _unwrap(t).tag_field]
+        if tagged and name == tagged[0].tag_field:
+            return mi.LiteralType(values=tuple(t.tag for t in tagged))
+        info = _pick(info, value)
     if isinstance(info, mi.StructType):
         if info.tag_field == name:
             return mi.LiteralType(values=(info.tag,))
         for f in info.fields:
             if f.encode_name == name:
                 return f.type
-    if isinstance(info, mi.UnionType):  # the tag of a tagged union
-        tags = tuple(_unwrap(t).tag for t in info.types if isinstance(_unwrap(t), mi.StructType) and _unwrap(t).tag)
-        if tags:
-            return mi.LiteralType(values=tags)
     if isinstance(info, mi.DictType):
         return info.value_type
     return None

@@ -5,7 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from design.aircraft_file import builtin_aircraft_path, parse_aircraft, read_aircraft_file
+from design.aircraft_file import (
+    builtin_aircraft_path,
+    parse_aircraft,
+    read_aircraft_file,
+)
 from design.errors import AircraftFileError
 
 

@@ -8,12 +8,17 @@ path, the value and what is allowed (``FileError.file/key/value/allowed``).
 from __future__ import annotations
 
 import json
+import math
 import pickle
 from pathlib import Path
 
 import pytest
 
-from design.aircraft_file import builtin_aircraft_path, parse_aircraft, read_aircraft_file
+from design.aircraft_file import (
+    builtin_aircraft_path,
+    parse_aircraft,
+    read_aircraft_file,
+)
 from design.errors import MISSING, AircraftFileError, ControllerFileError, FileError
 from design.files import NonNegative, Positive, Table, decode, integer, read_toml
 
@@ -103,7 +108,11 @@ def test_unreadable_and_malformed_files_name_the_file(tmp_path: Path) -> None:
 
 
 def test_controller_file_refuses_an_unknown_key_a_wrong_type_and_a_range(paper_design) -> None:
-    from design.controller_file import content_hash, controller_document, parse_controller_document
+    from design.controller_file import (
+        content_hash,
+        controller_document,
+        parse_controller_document,
+    )
 
     document = controller_document(paper_design)
 
@@ -152,7 +161,7 @@ def test_decode_names_the_key_path_below_the_table_the_data_came_from(data, key,
         decode(data, _Settings, source="plane.toml", at="sim")
     error = caught.value
     assert (error.file, error.key, error.allowed) == ("plane.toml", key, allowed)
-    assert error.value == value or (value != value and error.value != error.value)  # nan is not equal to itself
+    assert error.value == value or (math.isnan(value) and math.isnan(error.value))
 
 
 def test_read_toml_reads_a_file_and_the_error_survives_pickling(tmp_path: Path) -> None:
