@@ -4,19 +4,27 @@ The airframe itself (lags, sensor imperfections, turbulence intensities,
 impulse filters) is in the aircraft file's ``[simulator]`` table
 (:mod:`hil.sim.settings`); this object says which aircraft file, where to listen,
 how fast to run and which imperfections are switched on.
+
+The options' types and ranges are :class:`SimOptions`, checked by the same
+mechanism as every file (:mod:`design.files`); a refusal is a
+:class:`hil.sim.errors.SimFileError` (a ``SimError``) whose file is
+``"SimConfig"`` and whose key is the option's name.
 """
 
 from __future__ import annotations
 
 import ipaddress
-import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Literal
+
+import msgspec
 
 from design.aircraft_file import Aircraft, builtin_aircraft_path
+from design.files import Positive, Table, allowed, decode, integer, number
 from hil.mavlink.signing import SigningConfig
-from hil.sim.errors import SimError
+from hil.sim.errors import SimFileError
 from hil.sim.settings import TURBULENCE_LEVELS
 
 #: Telemetry the simulator sends, with its default rate in Hz (0 = off).
@@ -35,6 +43,44 @@ DEFAULT_RATES_HZ: Mapping[str, float] = {
 
 #: Highest rate a telemetry message may be asked for, Hz.
 MAX_RATE_HZ = 1000.0
+
+
+#: The name a SimConfig refusal gives as its file (the options may come from a command line or a config file).
+SOURCE = "SimConfig"
+
+#: One rate of :data:`DEFAULT_RATES_HZ`.
+Rate = allowed(number(ge=0.0, le=MAX_RATE_HZ), f"0..{MAX_RATE_HZ:g} Hz (0 = off)")
+#: ``rates_hz``: a key per telemetry message, each optional.
+RatesTable = msgspec.defstruct("RatesTable", [(name, Rate | None, None) for name in DEFAULT_RATES_HZ], bases=(Table,))
+
+
+class SimOptions(Table):
+    """The types and ranges of :class:`SimConfig`'s options (checked by :func:`design.files.decode`)."""
+
+    listen_host: str
+    listen_port: integer(0, 65535)
+    allow_remote: bool
+    lockstep: bool
+    seed: integer(0, 2**63 - 1)
+    turbulence: Literal[TURBULENCE_LEVELS]
+    sensor_noise: bool
+    actuator_lags: bool
+    speedup: number(gt=0.0, le=1000.0)
+    rates_hz: RatesTable
+    controller_sysid: integer(1, 255)
+    override_timeout_s: Positive
+    physics_rate_hz: number(gt=0.0, le=20000.0)
+    control_rate_hz: Positive
+    lockstep_timeout_s: Positive
+    pack_frames: allowed(bool | None, "true, false or None (packed in lockstep only)")
+    lockstep_spin_s: allowed(number(ge=0.0, le=0.1), "seconds in 0..0.1 (0 = off)")
+    realtime_send_lead_s: allowed(number(ge=0.0, le=0.02), "seconds in 0..0.02 (0 = off)")
+    flood_packets_per_s: Positive
+    flood_burst_packets: integer(1, 10**9)
+    out: tuple[str, ...]
+
+
+_OPTION_NAMES = tuple(f.name for f in msgspec.structs.fields(SimOptions))
 
 
 def _default_aircraft() -> Path:
@@ -146,58 +192,35 @@ class SimConfig:
 
     def __post_init__(self) -> None:
         if not isinstance(self.aircraft, (str, Path, Aircraft)):
-            raise SimError(f"aircraft: expected a path or an Aircraft, got {type(self.aircraft).__name__}")
+            raise SimFileError(SOURCE, "aircraft", self.aircraft, "a path or an Aircraft",
+                               problem=f"got a {type(self.aircraft).__name__}")
+        values = {name: getattr(self, name) for name in _OPTION_NAMES}
+        if isinstance(self.rates_hz, Mapping):
+            values["rates_hz"] = dict(self.rates_hz)
+        decode(values, SimOptions, source=SOURCE, error=SimFileError)
         try:
             address = ipaddress.ip_address(self.listen_host)
         except ValueError as exc:
-            raise SimError(f"listen_host: expected an IPv4 address, got {self.listen_host!r}") from exc
+            raise SimFileError(SOURCE, "listen_host", self.listen_host, "an IPv4 address") from exc
         if not address.is_loopback and not self.allow_remote:
-            raise SimError(
-                f"listen_host: {self.listen_host} is not a loopback address; binding it needs allow_remote=True "
-                "(--allow-remote on the command line)"
+            raise SimFileError(
+                SOURCE, "listen_host", self.listen_host,
+                "a loopback address, or any with allow_remote=True (--allow-remote on the command line)",
+                problem=f"{self.listen_host} is not a loopback address",
             )
-        _check_int(self.listen_port, "listen_port", 0, 65535)
-        _check_int(self.seed, "seed", 0, 2**63 - 1)
-        _check_int(self.controller_sysid, "controller_sysid", 1, 255)
-        if self.turbulence not in TURBULENCE_LEVELS:
-            raise SimError(f"turbulence: got {self.turbulence!r}, allowed {list(TURBULENCE_LEVELS)}")
-        _check_positive(self.speedup, "speedup", maximum=1000.0)
-        _check_positive(self.override_timeout_s, "override_timeout_s")
-        _check_positive(self.physics_rate_hz, "physics_rate_hz", maximum=20000.0)
-        _check_positive(self.control_rate_hz, "control_rate_hz", maximum=self.physics_rate_hz)
-        _check_positive(self.lockstep_timeout_s, "lockstep_timeout_s")
-        if self.pack_frames not in (None, True, False):
-            raise SimError(f"pack_frames: expected true, false or None (packed in lockstep only), got {self.pack_frames!r}")
-        if (
-            isinstance(self.lockstep_spin_s, bool)
-            or not isinstance(self.lockstep_spin_s, (int, float))
-            or not 0.0 <= self.lockstep_spin_s <= 0.1
-        ):
-            raise SimError(f"lockstep_spin_s: expected seconds in 0..0.1 (0 = off), got {self.lockstep_spin_s!r}")
-        if (
-            isinstance(self.realtime_send_lead_s, bool)
-            or not isinstance(self.realtime_send_lead_s, (int, float))
-            or not 0.0 <= self.realtime_send_lead_s <= 0.02
-        ):
-            raise SimError(
-                f"realtime_send_lead_s: expected seconds in 0..0.02 (0 = off), got {self.realtime_send_lead_s!r}"
-            )
-        _check_positive(self.flood_packets_per_s, "flood_packets_per_s")
-        _check_int(self.flood_burst_packets, "flood_burst_packets", 1, 10**9)
+        if self.control_rate_hz > self.physics_rate_hz:
+            raise SimFileError(SOURCE, "control_rate_hz", self.control_rate_hz,
+                               f"at most physics_rate_hz = {self.physics_rate_hz}")
         if self.signing is not None and not isinstance(self.signing, SigningConfig):
-            raise SimError(f"signing: expected a hil.mavlink.signing.SigningConfig or None, got {type(self.signing).__name__}")
+            raise SimFileError(SOURCE, "signing", self.signing, "a hil.mavlink.signing.SigningConfig or None",
+                               problem=f"got a {type(self.signing).__name__}")
         ratio = self.physics_rate_hz / self.control_rate_hz
         if abs(ratio - round(ratio)) > 1e-9:
-            raise SimError(
-                f"control_rate_hz: {self.control_rate_hz} must divide physics_rate_hz {self.physics_rate_hz} "
-                f"(ratio {ratio:g} is not an integer)"
+            raise SimFileError(
+                SOURCE, "control_rate_hz", self.control_rate_hz, f"a divisor of physics_rate_hz {self.physics_rate_hz}",
+                problem=f"{self.control_rate_hz} must divide physics_rate_hz {self.physics_rate_hz} "
+                f"(ratio {ratio:g} is not an integer)",
             )
-        unknown = sorted(set(self.rates_hz) - set(DEFAULT_RATES_HZ))
-        if unknown:
-            raise SimError(f"rates_hz: unknown messages {unknown}; allowed {sorted(DEFAULT_RATES_HZ)}")
-        for name, rate in self.rates_hz.items():
-            if isinstance(rate, bool) or not isinstance(rate, (int, float)) or not 0.0 <= rate <= MAX_RATE_HZ:
-                raise SimError(f"rates_hz[{name!r}]: expected 0..{MAX_RATE_HZ:g} Hz (0 = off), got {rate!r}")
         object.__setattr__(self, "rates_hz", dict(self.rates_hz))
         object.__setattr__(self, "out", tuple(self.out))
         for url in self.out:
@@ -223,8 +246,7 @@ class SimConfig:
 
 
 def parse_out(url: object, *, allow_remote: bool) -> tuple[str, int]:
-    """``"udp:HOST:PORT"`` -> (HOST, PORT); :class:`SimError` naming what is allowed otherwise."""
-    allowed = "allowed: udp:HOST:PORT with an IPv4 HOST and PORT 1..65535, e.g. udp:127.0.0.1:14550"
+    """``"udp:HOST:PORT"`` -> (HOST, PORT); :class:`~hil.sim.errors.SimFileError` naming what is allowed otherwise."""
     scheme, _, rest = str(url).partition(":")
     host, _, port = rest.rpartition(":")
     try:
@@ -232,17 +254,9 @@ def parse_out(url: object, *, allow_remote: bool) -> tuple[str, int]:
     except ValueError:
         address = None
     if scheme != "udp" or address is None or address.version != 4 or not port.isdigit() or not 1 <= int(port) <= 65535:
-        raise SimError(f"out: got {url!r}; {allowed}")
+        raise SimFileError(SOURCE, "out", url, "udp:HOST:PORT with an IPv4 HOST and PORT 1..65535, e.g. udp:127.0.0.1:14550")
     if not address.is_loopback and not allow_remote:
-        raise SimError(f"out: {url!r} is beyond loopback; sending there needs allow_remote=True (--allow-remote)")
+        raise SimFileError(SOURCE, "out", url, "a loopback address, or any with allow_remote=True (--allow-remote)",
+                           problem=f"{url!r} is beyond loopback")
     return host, int(port)
 
-
-def _check_int(value: object, name: str, lo: int, hi: int) -> None:
-    if isinstance(value, bool) or not isinstance(value, int) or not lo <= value <= hi:
-        raise SimError(f"{name}: expected an integer in {lo}..{hi}, got {value!r}")
-
-
-def _check_positive(value: object, name: str, *, maximum: float = math.inf) -> None:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not (0.0 < value <= maximum):
-        raise SimError(f"{name}: expected a number in (0, {maximum:g}], got {value!r}")

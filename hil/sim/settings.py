@@ -41,22 +41,71 @@ allowed.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any
 
+import msgspec
 import numpy as np
 
 from design import polynomials
-from design.aircraft_file import Aircraft
-from hil.sim.errors import SimError
+from design.aircraft_file import Aircraft, PolynomialTable, polynomial
+from design.files import Finite, NonNegative, Positive, Table, decode, number
+from hil.sim.errors import SimFileError
 
 #: Turbulence levels understood by ``SimConfig.turbulence``, mildest first.
 TURBULENCE_LEVELS = ("off", "light", "moderate", "severe")
 
-_DEFAULT_SIGMA_M_S = {"light": 1.5, "moderate": 3.0, "severe": 6.0}
-_DEFAULT_SENSOR = {"noise_std": 0.0, "bias": 0.0, "delay_s": 0.0}
+
+
+class ActuatorsTable(Table):
+    """``[simulator.actuators]``: first-order lags."""
+
+    elevator_time_constant_s: Positive = 0.05
+    throttle_time_constant_s: Positive = 0.5
+
+
+class SigmaTable(Table):
+    """``sigma_m_s``: gust standard deviation per turbulence level, m/s."""
+
+    light: NonNegative
+    moderate: NonNegative
+    severe: NonNegative
+
+
+class TurbulenceTable(Table):
+    """``[simulator.turbulence]``: the Dryden scales and intensities."""
+
+    length_scale_u_m: Positive = 533.4
+    length_scale_w_m: Positive = 533.4
+    sigma_m_s: SigmaTable = msgspec.field(default_factory=lambda: SigmaTable(light=1.5, moderate=3.0, severe=6.0))
+
+
+class SensorTable(Table):
+    """``[simulator.sensors.<output>]``: imperfections of one measured output."""
+
+    noise_std: NonNegative = 0.0
+    bias: Finite = 0.0
+    delay_s: NonNegative = 0.0
+
+
+class ImpulseTable(Table):
+    """``[simulator.impulse_disturbance.<output>]``: ``T_i = t_i / psi_i`` (3)."""
+
+    t: PolynomialTable
+    psi: PolynomialTable
+
+
+class SimulatorTable(Table):
+    """The aircraft file's ``[simulator]`` table."""
+
+    latitude_deg: number(ge=-89.0, le=89.0) = 0.0
+    longitude_deg: number(ge=-180.0, le=180.0) = 0.0
+    altitude_m: NonNegative = 1000.0
+    course_deg: number(ge=0.0, le=360.0) = 90.0
+    actuators: ActuatorsTable = msgspec.field(default_factory=ActuatorsTable)
+    turbulence: TurbulenceTable = msgspec.field(default_factory=TurbulenceTable)
+    sensors: dict[str, SensorTable] = msgspec.field(default_factory=dict)
+    impulse_disturbance: dict[str, ImpulseTable] = msgspec.field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -104,116 +153,37 @@ class VehicleSettings:
 
 def vehicle_settings(aircraft: Aircraft) -> VehicleSettings:
     """Validate the aircraft's ``[simulator]`` table (defaults where absent)."""
-    table = aircraft.simulator
-    where = f"{aircraft.source}: simulator"
-    act = _table(table, "actuators", where)
-    turb = _table(table, "turbulence", where)
-    sensors_table = _table(table, "sensors", where)
-    impulse_table = _table(table, "impulse_disturbance", where)
+    source = aircraft.source
+    table = decode(aircraft.simulator, SimulatorTable, source=source, at="simulator", error=SimFileError)
     outputs = [s.name for s in aircraft.outputs]
-    for key, sub in (("sensors", sensors_table), ("impulse_disturbance", impulse_table)):
-        unknown = sorted(set(sub) - set(outputs))
-        if unknown:
-            raise SimError(f"{where}.{key}: {unknown} are not outputs of the aircraft; outputs are {outputs}")
-    sigma_in = turb.get("sigma_m_s", _DEFAULT_SIGMA_M_S)
-    if not isinstance(sigma_in, Mapping) or set(sigma_in) != set(TURBULENCE_LEVELS[1:]):
-        raise SimError(
-            f"{where}.turbulence.sigma_m_s: expected a table with keys {list(TURBULENCE_LEVELS[1:])}, got {sigma_in!r}"
-        )
-    sigma = {k: _number(v, f"{where}.turbulence.sigma_m_s.{k}", minimum=0.0) for k, v in sigma_in.items()}
-    sensors = {}
-    for name in outputs:
-        sub = _table(sensors_table, name, f"{where}.sensors")
-        values = {**_DEFAULT_SENSOR, **sub}
-        unknown = sorted(set(values) - set(_DEFAULT_SENSOR))
-        if unknown:
-            raise SimError(f"{where}.sensors.{name}: unknown keys {unknown}; allowed {sorted(_DEFAULT_SENSOR)}")
-        sensors[name] = SensorSettings(
-            noise_std=_number(values["noise_std"], f"{where}.sensors.{name}.noise_std", minimum=0.0),
-            bias=_number(values["bias"], f"{where}.sensors.{name}.bias"),
-            delay_s=_number(values["delay_s"], f"{where}.sensors.{name}.delay_s", minimum=0.0),
-        )
+    for key in ("sensors", "impulse_disturbance"):
+        for name, value in getattr(table, key).items():
+            if name not in outputs:
+                raise SimFileError(source, f"simulator.{key}.{name}", msgspec.structs.asdict(value),
+                                   f"a table per output of the aircraft: {outputs}",
+                                   problem=f"{name!r}: not outputs of the aircraft")
     filters = {}
-    for name, sub in impulse_table.items():
-        key = f"{where}.impulse_disturbance.{name}"
-        if not isinstance(sub, Mapping) or set(sub) != {"t", "psi"}:
-            raise SimError(f"{key}: expected a table with keys t and psi, got {sub!r}")
-        t = _polynomial(sub["t"], f"{key}.t")
-        psi = _polynomial(sub["psi"], f"{key}.psi")
+    for name, sub in table.impulse_disturbance.items():
+        key = f"simulator.impulse_disturbance.{name}"
+        t = polynomial(sub.t, f"{key}.t", source=source, error=SimFileError)
+        psi = polynomial(sub.psi, f"{key}.psi", source=source, error=SimFileError)
         if polynomials.degree(t) >= polynomials.degree(psi):
-            raise SimError(
-                f"{key}: t/psi must be strictly proper, got deg t = {polynomials.degree(t)}, "
-                f"deg psi = {polynomials.degree(psi)}"
-            )
+            raise SimFileError(source, key, {"t": t.tolist(), "psi": psi.tolist()},
+                               "a strictly proper t/psi (deg t < deg psi)",
+                               problem=f"t/psi must be strictly proper, got deg t = {polynomials.degree(t)}, "
+                                       f"deg psi = {polynomials.degree(psi)}")
         filters[name] = ImpulseFilter(t=t / psi[0], psi=psi / psi[0])
+    sensors = {name: table.sensors.get(name, SensorTable()) for name in outputs}
     return VehicleSettings(
-        latitude_deg=_number(table.get("latitude_deg", 0.0), f"{where}.latitude_deg", minimum=-89.0, maximum=89.0),
-        longitude_deg=_number(table.get("longitude_deg", 0.0), f"{where}.longitude_deg", minimum=-180.0, maximum=180.0),
-        altitude_m=_number(table.get("altitude_m", 1000.0), f"{where}.altitude_m", minimum=0.0),
-        course_deg=_number(table.get("course_deg", 90.0), f"{where}.course_deg", minimum=0.0, maximum=360.0),
-        elevator_time_constant_s=_number(
-            act.get("elevator_time_constant_s", 0.05), f"{where}.actuators.elevator_time_constant_s", positive=True
-        ),
-        throttle_time_constant_s=_number(
-            act.get("throttle_time_constant_s", 0.5), f"{where}.actuators.throttle_time_constant_s", positive=True
-        ),
-        length_scale_u_m=_number(turb.get("length_scale_u_m", 533.4), f"{where}.turbulence.length_scale_u_m", positive=True),
-        length_scale_w_m=_number(turb.get("length_scale_w_m", 533.4), f"{where}.turbulence.length_scale_w_m", positive=True),
-        sigma_m_s=sigma,
-        sensors=sensors,
+        latitude_deg=table.latitude_deg,
+        longitude_deg=table.longitude_deg,
+        altitude_m=table.altitude_m,
+        course_deg=table.course_deg,
+        elevator_time_constant_s=table.actuators.elevator_time_constant_s,
+        throttle_time_constant_s=table.actuators.throttle_time_constant_s,
+        length_scale_u_m=table.turbulence.length_scale_u_m,
+        length_scale_w_m=table.turbulence.length_scale_w_m,
+        sigma_m_s=msgspec.structs.asdict(table.turbulence.sigma_m_s),
+        sensors={name: SensorSettings(noise_std=v.noise_std, bias=v.bias, delay_s=v.delay_s) for name, v in sensors.items()},
         impulse_filters=filters,
     )
-
-
-def _table(parent: Mapping[str, Any], key: str, where: str) -> Mapping[str, Any]:
-    value = parent.get(key, {})
-    if not isinstance(value, Mapping):
-        raise SimError(f"{where}.{key}: expected a table, got {value!r}")
-    return value
-
-
-def _number(
-    value: Any,
-    key: str,
-    *,
-    positive: bool = False,
-    minimum: float | None = None,
-    maximum: float | None = None,
-) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise SimError(f"{key}: expected a finite number, got {value!r}")
-    number = float(value)
-    if positive and number <= 0.0:
-        raise SimError(f"{key}: must be > 0, got {value!r}")
-    if minimum is not None and number < minimum:
-        raise SimError(f"{key}: must be >= {minimum}, got {value!r}")
-    if maximum is not None and number > maximum:
-        raise SimError(f"{key}: must be <= {maximum}, got {value!r}")
-    return number
-
-
-def _polynomial(value: Any, key: str) -> np.ndarray:
-    if not isinstance(value, Mapping) or len({"roots", "coefficients"} & set(value)) != 1:
-        raise SimError(f"{key}: expected {{ coefficients = [...] }} or {{ roots = [...], gain = g }}, got {value!r}")
-    if "coefficients" in value:
-        items = value["coefficients"]
-        if not isinstance(items, list) or not items:
-            raise SimError(f"{key}.coefficients: expected a non-empty list, got {items!r}")
-        poly = np.array([_number(c, f"{key}.coefficients[{i}]") for i, c in enumerate(items)])
-    else:
-        items = value["roots"]
-        if not isinstance(items, list):
-            raise SimError(f"{key}.roots: expected a list, got {items!r}")
-        roots: list[complex] = []
-        for i, root in enumerate(items):
-            if isinstance(root, list) and len(root) == 2:
-                re_part = _number(root[0], f"{key}.roots[{i}]")
-                im_part = _number(root[1], f"{key}.roots[{i}]")
-                roots += [complex(re_part, im_part), complex(re_part, -im_part)]
-            else:
-                roots.append(complex(_number(root, f"{key}.roots[{i}]")))
-        poly = polynomials.from_roots(roots, _number(value.get("gain", 1.0), f"{key}.gain"))
-    poly = polynomials.trim(poly)
-    if not np.any(poly):
-        raise SimError(f"{key}: is the zero polynomial")
-    return poly

@@ -6,7 +6,9 @@ import dataclasses
 
 import pytest
 
+from design.aircraft_file import builtin_aircraft_path, read_aircraft_file
 from hil.sim import SimConfig, SimError
+from hil.sim.errors import SimFileError
 from hil.sim.settings import vehicle_settings
 
 
@@ -21,7 +23,7 @@ from hil.sim.settings import vehicle_settings
         (dict(control_rate_hz=30.0), "must divide physics_rate_hz"),
         (dict(controller_sysid=0), "controller_sysid"),
         (dict(rates_hz={"ATTITUDE": -1.0}), "rates_hz"),
-        (dict(rates_hz={"RAW_IMU": 10.0}), "unknown messages"),
+        (dict(rates_hz={"RAW_IMU": 10.0}), "rates_hz.RAW_IMU: unknown key"),
         (dict(override_timeout_s=0.0), "override_timeout_s"),
         (dict(aircraft=42), "aircraft"),
     ],
@@ -52,16 +54,71 @@ def test_paper_simulator_table_reads(paper_aircraft):
 
 
 @pytest.mark.parametrize(
-    "table, message",
+    "table, message, key",
     [
-        ({"sensors": {"altitude": {}}}, "not outputs of the aircraft"),
-        ({"sensors": {"pitch": {"noise": 1.0}}}, "unknown keys"),
-        ({"sensors": {"pitch": {"noise_std": -1.0}}}, "noise_std"),
-        ({"actuators": {"elevator_time_constant_s": 0.0}}, "must be > 0"),
-        ({"impulse_disturbance": {"pitch": {"t": {"roots": [-1.0, -2.0]}, "psi": {"roots": [-3.0]}}}}, "strictly proper"),
-        ({"turbulence": {"sigma_m_s": {"light": 1.0}}}, "sigma_m_s"),
+        ({"sensors": {"altitude": {}}}, "not outputs of the aircraft", "simulator.sensors.altitude"),
+        ({"sensors": {"pitch": {"noise": 1.0}}}, "unknown key", "simulator.sensors.pitch.noise"),
+        ({"sensors": {"pitch": {"noise_std": -1.0}}}, "noise_std", "simulator.sensors.pitch.noise_std"),
+        ({"actuators": {"elevator_time_constant_s": 0.0}}, "> 0", "simulator.actuators.elevator_time_constant_s"),
+        ({"impulse_disturbance": {"pitch": {"t": {"roots": [-1.0, -2.0]}, "psi": {"roots": [-3.0]}}}}, "strictly proper",
+         "simulator.impulse_disturbance.pitch"),
+        ({"turbulence": {"sigma_m_s": {"light": 1.0}}}, "sigma_m_s", "simulator.turbulence.sigma_m_s.moderate"),
     ],
 )
-def test_invalid_simulator_table_is_refused(paper_aircraft, table, message):
-    with pytest.raises(SimError, match=message):
+def test_invalid_simulator_table_is_refused(paper_aircraft, table, message, key):
+    with pytest.raises(SimError, match=message) as caught:
         vehicle_settings(dataclasses.replace(paper_aircraft, simulator=table))
+    assert (caught.value.file, caught.value.key) == (paper_aircraft.source, key)
+
+
+def test_config_options_refused_in_the_file_error_shape_with_a_suggestion():
+    with pytest.raises(SimFileError) as caught:
+        SimConfig(rates_hz={"ATTITUDE": 20.0, "ATTITUD": 20.0})
+    error = caught.value
+    assert (error.file, error.key, error.value, error.suggestion) == ("SimConfig", "rates_hz.ATTITUD", 20.0, "ATTITUDE")
+    with pytest.raises(SimFileError) as caught:
+        SimConfig(listen_port="14550")
+    assert (caught.value.key, caught.value.value, caught.value.allowed) == (
+        "listen_port", "14550", "an integer from 0 to 65535")
+    with pytest.raises(SimFileError) as caught:
+        SimConfig(speedup=2000.0)
+    assert (caught.value.key, caught.value.value, caught.value.allowed) == (
+        "speedup", 2000.0, "a finite number > 0 and <= 1000")
+
+
+def _with_simulator(text: str) -> str:
+    return builtin_aircraft_path("paper").read_text() + text
+
+
+@pytest.mark.parametrize(
+    ("text", "key", "value", "allowed", "suggestion"),
+    [
+        ("[simulator.actuator]\nelevator_time_constant_s = 0.2\n", "simulator.actuator",
+         {"elevator_time_constant_s": 0.2}, "actuators", "actuators"),
+        ("[simulator.sensors.pitch]\nnoise_stdev = 0.01\n", "simulator.sensors.pitch.noise_stdev", 0.01, "noise_std",
+         "noise_std"),
+        ("[simulator.sensors.pitch]\nnoise_std = 'low'\n", "simulator.sensors.pitch.noise_std", "low",
+         "a finite number >= 0", None),
+        ("[simulator.sensors.airspeed]\ndelay_s = -0.02\n", "simulator.sensors.airspeed.delay_s", -0.02,
+         "a finite number >= 0", None),
+    ],
+    ids=["unknown table", "unknown key", "wrong type", "out of range"],
+)
+def test_simulator_table_of_an_aircraft_file_refuses_in_the_file_error_shape(tmp_path, text, key, value, allowed,
+                                                                              suggestion):
+    original = builtin_aircraft_path("paper").read_text()
+    if key.startswith("simulator.sensors"):  # replace the shipped table rather than define it twice
+        table = key.split(".")[2]
+        start = original.index(f"[simulator.sensors.{table}]")
+        end = original.index("\n\n", start)
+        text = original[:start] + text.strip() + original[end:]
+    else:
+        text = _with_simulator(text)
+    path = tmp_path / "plane.toml"
+    path.write_text(text)
+    aircraft = read_aircraft_file(path)  # the design does not read [simulator]: hil checks it
+    with pytest.raises(SimFileError) as caught:
+        vehicle_settings(aircraft)
+    error = caught.value
+    assert (error.file, error.key, error.value, error.suggestion) == (str(path), key, value, suggestion)
+    assert allowed in error.allowed and str(error).startswith(f"{path}: {key}: ")

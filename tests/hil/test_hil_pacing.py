@@ -133,8 +133,10 @@ def test_quantiles_are_of_the_last_window_of_frames():
 
 @pytest.mark.parametrize("value", [True, -1e-4, 0.0201, "0.001", None])
 def test_send_lead_outside_its_range_is_refused(value):
-    with pytest.raises(SimError, match=r"realtime_send_lead_s: expected seconds in 0\.\.0\.02 .* got"):
+    with pytest.raises(SimError, match=r"realtime_send_lead_s: got .*; allowed: seconds in 0\.\.0\.02 ") as caught:
         SimConfig(realtime_send_lead_s=value)
+    assert (caught.value.key, caught.value.value, caught.value.allowed) == (
+        "realtime_send_lead_s", value, "seconds in 0..0.02 (0 = off)")
 
 
 @pytest.mark.parametrize("value", [0, 0.0, 0.0005, 0.02])
