@@ -133,9 +133,8 @@ def join(at: str, key: str | int) -> str:
 
 
 def known_keys(type_: Any) -> list[str]:
-    """The keys a struct type takes, in declaration order."""
-    info = mi.type_info(type_)
-    return [f.encode_name for f in info.fields] if isinstance(info, mi.StructType) else []
+    """The keys a struct type takes (its tag first, if tagged), in declaration order."""
+    return _struct_keys(mi.type_info(type_))
 
 
 def unknown_key(source: str, key: str, value: Any, known: Sequence[str], *, error: type[FileError] = FileError,
