@@ -2,6 +2,8 @@
 
 Modules, in pipeline order (:func:`design.pipeline.design_controller` runs them all):
 
+* :mod:`design.files` — how every file a user writes is read: typed tables, unknown keys
+  refused, one error shape (:class:`design.errors.FileError`), used by ``autopilot`` and ``hil`` too;
 * :mod:`design.aircraft_file` — contract 1, the validated aircraft/design TOML;
 * :mod:`design.polynomials` — the polynomial convention (highest power first) and helpers;
 * :mod:`design.transfer` — ``G(s) = G0/Δ`` (23), ``adj G0``, ``det G0``;
@@ -14,6 +16,6 @@ Modules, in pipeline order (:func:`design.pipeline.design_controller` runs them 
 * :mod:`design.prediction` — the linear sampled loop a flight should reproduce;
 * :mod:`design.reference`, :mod:`design.report` — printed-vs-computed table and the report data.
 
-Nothing here imports the other packages, does I/O outside the two file
-modules, prints, or keeps global state.
+Nothing here imports the other packages, does I/O outside the file modules
+(:mod:`design.files` and the two contracts), prints, or keeps global state.
 """
