@@ -313,7 +313,8 @@ def polynomial(table: PolynomialTable, key: str, *, source: str,
                error: type[AircraftFileError] | Any = AircraftFileError) -> np.ndarray:
     """The read-only coefficients (highest power first) of a decoded :class:`PolynomialTable` at ``key``."""
     if (table.coefficients is None) == (table.roots is None):
-        raise error(source, key, msgspec.structs.asdict(table), "{ coefficients = [...] } or { roots = [...], gain = g }",
+        raise error(source, key, msgspec.structs.asdict(table),
+                    "{ coefficients = [...] } or { roots = [...], gain = g }",
                     problem="needs exactly one of coefficients and roots")
     if table.coefficients is not None:
         if table.gain is not None:
@@ -342,7 +343,7 @@ def matrix(rows: list[list[float]], key: str, shape: tuple[int | None, int | Non
     if len(widths) > 1:
         raise error(source, key, rows, "rows of equal length", problem=f"rows have different lengths {widths}")
     got = (len(rows), widths[0] if widths else 0)
-    want = tuple(g if w is None else w for g, w in zip(got, shape))
+    want = tuple(g if w is None else w for g, w in zip(got, shape, strict=True))
     if got != want:
         raise error(source, key, rows, f"a {want[0]}x{want[1]} matrix", problem=f"shape {got[0]}x{got[1]}")
     out = np.array(rows, dtype=float).reshape(got)
@@ -400,7 +401,7 @@ class _Rules:
             raise self.fail(key, len(tables), f"{len(outputs)} [[design.channels]] tables (one per output)",
                             problem=f"{len(tables)} [[design.channels]] tables")
         out = []
-        for i, (table, signal) in enumerate(zip(tables, outputs)):
+        for i, (table, signal) in enumerate(zip(tables, outputs, strict=True)):
             where = f"{key}[{i}]"
             if table.output != signal.name:
                 raise self.fail(f"{where}.output", table.output, f"{signal.name!r} (output {i}, in output order)")
@@ -435,15 +436,15 @@ class _Rules:
         H = self.matrix(model.H, "model.H", (m, n))
         outputs = self.signals(table.outputs, "outputs", m, "row of model.H")
         self.reference(table.reference, m)
-        return dict(
-            name=table.name,
-            description=table.description,
-            F=F,
-            G=G,
-            H=H,
-            state_names=self.names(model.state_names, "model.state_names", n),
-            state_units=self.names(model.state_units, "model.state_units", n),
-            inputs=self.signals(table.inputs, "inputs", m, "column of model.G"),
-            outputs=outputs,
-            channels=self.channels(table.design.channels, outputs),
-        )
+        return {
+            "name": table.name,
+            "description": table.description,
+            "F": F,
+            "G": G,
+            "H": H,
+            "state_names": self.names(model.state_names, "model.state_names", n),
+            "state_units": self.names(model.state_units, "model.state_units", n),
+            "inputs": self.signals(table.inputs, "inputs", m, "column of model.G"),
+            "outputs": outputs,
+            "channels": self.channels(table.design.channels, outputs),
+        }

@@ -321,7 +321,9 @@ def write_controller_file(path: str | Path, document: Mapping[str, Any], *, over
     text = json.dumps(document, sort_keys=True, indent=2, allow_nan=False) + "\n"
     parse_controller_document(text, source=str(path))
     if path.exists() and not overwrite:
-        raise ControllerFileError(str(path), "", problem="exists; pass overwrite=True (--force on the command line) to replace it")
+        raise ControllerFileError(
+            str(path), "", problem="exists; pass overwrite=True (--force on the command line) to replace it"
+        )
     try:
         with path.open("w" if overwrite else "x", encoding="utf-8") as handle:
             handle.write(text)
@@ -334,7 +336,8 @@ def write_controller_file(path: str | Path, document: Mapping[str, Any], *, over
 
 def read_controller_file(path: str | Path) -> ControllerFile:
     """Read and validate a controller file from disk."""
-    return parse_controller_document(read_text(path, error=ControllerFileError, kind="controller file"), source=str(path))
+    text = read_text(path, error=ControllerFileError, kind="controller file")
+    return parse_controller_document(text, source=str(path))
 
 
 def parse_controller_document(text: str, *, source: str) -> ControllerFile:
@@ -360,8 +363,8 @@ class _Reader:
             raise self.fail("format", fmt, repr(FORMAT))
         version = document.get("format_version", MISSING)
         if version != FORMAT_VERSION:
-            raise self.fail("format_version", version, str(FORMAT_VERSION),
-                            problem=None if version is MISSING else f"got {version!r}, this software reads {FORMAT_VERSION}")
+            problem = None if version is MISSING else f"got {version!r}, this software reads {FORMAT_VERSION}"
+            raise self.fail("format_version", version, str(FORMAT_VERSION), problem=problem)
         stated = document.get("sha256", MISSING)
         actual = content_hash(document)
         if stated != actual:

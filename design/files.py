@@ -158,7 +158,8 @@ def _translate(message: str, data: Any, type_: Any, *, source: str, at: str, err
     for seg in _SEGMENT.finditer(path[1:]):
         name, index = seg.group(1), seg.group(2)
         if index is not None:
-            key, value, info = join(key, int(index)), _item(value, int(index)), _item_info(_pick(info, value), int(index))
+            i = int(index)
+            key, value, info = join(key, i), _item(value, i), _item_info(_pick(info, value), i)
         elif name is not None:
             key, value, info = join(key, name), _get(value, name), _field_info(info, name, value)
         else:

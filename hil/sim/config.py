@@ -254,7 +254,8 @@ def parse_out(url: object, *, allow_remote: bool) -> tuple[str, int]:
     except ValueError:
         address = None
     if scheme != "udp" or address is None or address.version != 4 or not port.isdigit() or not 1 <= int(port) <= 65535:
-        raise SimFileError(SOURCE, "out", url, "udp:HOST:PORT with an IPv4 HOST and PORT 1..65535, e.g. udp:127.0.0.1:14550")
+        raise SimFileError(SOURCE, "out", url,
+                           "udp:HOST:PORT with an IPv4 HOST and PORT 1..65535, e.g. udp:127.0.0.1:14550")
     if not address.is_loopback and not allow_remote:
         raise SimFileError(SOURCE, "out", url, "a loopback address, or any with allow_remote=True (--allow-remote)",
                            problem=f"{url!r} is beyond loopback")

@@ -184,6 +184,8 @@ def vehicle_settings(aircraft: Aircraft) -> VehicleSettings:
         length_scale_u_m=table.turbulence.length_scale_u_m,
         length_scale_w_m=table.turbulence.length_scale_w_m,
         sigma_m_s=msgspec.structs.asdict(table.turbulence.sigma_m_s),
-        sensors={name: SensorSettings(noise_std=v.noise_std, bias=v.bias, delay_s=v.delay_s) for name, v in sensors.items()},
+        sensors={
+            name: SensorSettings(noise_std=v.noise_std, bias=v.bias, delay_s=v.delay_s) for name, v in sensors.items()
+        },
         impulse_filters=filters,
     )

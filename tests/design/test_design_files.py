@@ -58,22 +58,24 @@ def test_aircraft_file_refuses_an_unknown_key_with_the_nearest_one(old, new, key
 @pytest.mark.parametrize(
     ("old", "new", "key", "value", "allowed"),
     [
-        ("rate_limit_per_s = 1.0", 'rate_limit_per_s = "fast"', "inputs[0].rate_limit_per_s", "fast", "a finite number > 0"),
+        ("rate_limit_per_s = 1.0", 'rate_limit_per_s = "fast"', "inputs[0].rate_limit_per_s", "fast",
+         "a finite number > 0"),
         ("rate_limit_per_s = 1.0", "rate_limit_per_s = 0.0", "inputs[0].rate_limit_per_s", 0.0, "a finite number > 0"),
         ("rate_limit_per_s = 1.0", "rate_limit_per_s = inf", "inputs[0].rate_limit_per_s", float("inf"),
          "a finite number > 0"),
         ('name = "paper-1985"', 'name = "paper 1985"', "name", "paper 1985", "a filename-safe name"),
         ("min = -0.35 ", "min = 0.5 ", "inputs[0].min", 0.5, "below max = 0.35"),
         ("trim = -0.02 ", "trim = 0.4 ", "inputs[0].trim", 0.4, "within [min, max] = [-0.35, 0.35]"),
-        ('gain = "8e-5"', 'gain = "eight"', "reference.decoupler[0].gain", "eight", "a decimal number written as a string"),
+        ('gain = "8e-5"', 'gain = "eight"', "reference.decoupler[0].gain", "eight",
+         "a decimal number written as a string"),
         ('gain = "8e-5"', "gain = 8e-5", "reference.decoupler[0].gain", 8e-5, "a decimal number written as a string"),
         ("channel = 2\ngain", "channel = 3\ngain", "reference.control[1].channel", 3, "an integer from 1 to 2"),
         ("[model]\n", "[[model]]\n", "model", None, "a table with keys F (required)"),
         ("d = { roots = [-0.01, -0.005] }", "d = { roots = [-0.01, [-0.005]] }", "design.channels[0].d.roots[1]",
          [-0.005], "a finite number or a complex pair [re, im]"),
     ],
-    ids=["wrong type", "zero", "infinite", "name", "min above max", "trim outside", "printed digits", "printed as number",
-         "reference channel", "table as array", "root pair"],
+    ids=["wrong type", "zero", "infinite", "name", "min above max", "trim outside", "printed digits",
+         "printed as number", "reference channel", "table as array", "root pair"],
 )
 def test_aircraft_file_refuses_a_wrong_type_or_range_naming_key_value_allowed(old, new, key, value, allowed) -> None:
     text = _paper_text()
@@ -92,7 +94,8 @@ def test_a_missing_required_key_says_missing_and_what_is_allowed() -> None:
 
 
 def test_a_gain_with_coefficients_is_refused_not_ignored() -> None:
-    error = _refusal(_paper_text().replace("n = { coefficients = [1.0] }", "n = { coefficients = [1.0], gain = 3.0 }", 1))
+    text = _paper_text().replace("n = { coefficients = [1.0] }", "n = { coefficients = [1.0], gain = 3.0 }", 1)
+    error = _refusal(text)
     assert (error.key, error.value) == ("design.channels[0].n.gain", 3.0)
 
 
@@ -103,7 +106,7 @@ def test_unreadable_and_malformed_files_name_the_file(tmp_path: Path) -> None:
     assert "cannot read aircraft file" in str(caught.value)
     bad = tmp_path / "bad.toml"
     bad.write_text("model = [")
-    with pytest.raises(AircraftFileError, match="bad.toml: not valid TOML"):
+    with pytest.raises(AircraftFileError, match=r"bad\.toml: not valid TOML"):
         read_aircraft_file(bad)
 
 
