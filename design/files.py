@@ -20,6 +20,11 @@ types. :func:`read_toml` does all of it for a file on disk.
 
 A struct's field may say what is allowed in words of its own with
 :func:`allowed` (for example "seconds in 0..0.1, 0 = off").
+
+A file whose keys override values set elsewhere (a config file over the
+defaults, the command line over the file) declares its fields
+``T | msgspec.UnsetType = msgspec.UNSET``; :func:`given` then lists the keys
+the file set.
 """
 
 from __future__ import annotations
@@ -121,6 +126,16 @@ def decode(data: Any, type_: type[T] | Any, *, source: str, at: str = "", error:
         return msgspec.convert(data, type_, strict=True)
     except msgspec.ValidationError as exc:
         raise _translate(str(exc), data, type_, source=source, at=at, error=error) from None
+
+
+def given(table: msgspec.Struct) -> dict[str, Any]:
+    """The fields of a decoded ``table`` that are not ``msgspec.UNSET``; nested tables as dicts of theirs."""
+    out = {}
+    for f in msgspec.structs.fields(table):
+        value = getattr(table, f.name)
+        if value is not msgspec.UNSET:
+            out[f.name] = given(value) if isinstance(value, msgspec.Struct) else value
+    return out
 
 
 def join(at: str, key: str | int) -> str:

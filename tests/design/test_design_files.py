@@ -12,6 +12,7 @@ import math
 import pickle
 from pathlib import Path
 
+import msgspec
 import pytest
 
 from design.aircraft_file import (
@@ -20,7 +21,7 @@ from design.aircraft_file import (
     read_aircraft_file,
 )
 from design.errors import MISSING, AircraftFileError, ControllerFileError, FileError
-from design.files import NonNegative, Positive, Table, decode, integer, read_toml
+from design.files import NonNegative, Positive, Table, decode, given, integer, number, read_toml
 
 
 def _paper_text() -> str:
@@ -165,6 +166,25 @@ def test_decode_names_the_key_path_below_the_table_the_data_came_from(data, key,
     error = caught.value
     assert (error.file, error.key, error.allowed) == ("plane.toml", key, allowed)
     assert error.value == value or (math.isnan(value) and math.isnan(error.value))
+
+
+class _Link(Table):
+    rate_hz: number(ge=10.0, le=400.0) | msgspec.UnsetType = msgspec.UNSET
+    connect: str | msgspec.UnsetType = msgspec.UNSET
+
+
+class _Overrides(Table):
+    link: _Link | msgspec.UnsetType = msgspec.UNSET
+    log: str | msgspec.UnsetType = msgspec.UNSET
+
+
+def test_a_file_of_overrides_says_which_keys_it_set_and_is_checked_the_same_way() -> None:
+    assert given(decode({"link": {"rate_hz": 100}}, _Overrides, source="<config>")) == {"link": {"rate_hz": 100.0}}
+    assert given(decode({}, _Overrides, source="<config>")) == {}
+    with pytest.raises(FileError) as caught:
+        decode({"link": {"rate_hz": 5}}, _Overrides, source="<config>")
+    assert (caught.value.key, caught.value.value, caught.value.allowed) == (
+        "link.rate_hz", 5, "a finite number from 10 to 400")
 
 
 def test_read_toml_reads_a_file_and_the_error_survives_pickling(tmp_path: Path) -> None:
