@@ -29,6 +29,7 @@ COMMANDS: dict[str, str] = {
     "replay": "replay",
     "analyze": "analyze",
     "view": "view",
+    "linearize": "linearize",
 }
 
 EXIT_ERROR = 2
@@ -38,11 +39,12 @@ EXIT_INTERRUPTED = 130
 def _project_errors() -> tuple[type[BaseException], ...]:
     from autopilot.errors import AutopilotError
     from design.errors import DesignError
+    from hil.jsbsim.errors import JSBSimError
     from hil.mavlink.errors import MavlinkError
     from hil.sim.errors import SimError
     from logs.errors import LogError
 
-    return (DesignError, SimError, MavlinkError, AutopilotError, LogError)
+    return (DesignError, SimError, MavlinkError, JSBSimError, AutopilotError, LogError)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -27,6 +27,8 @@ from typing import Any
 
 import numpy as np
 
+from design.aircraft_file import Aircraft, parse_aircraft
+from hil.jsbsim.choices import StarterChoice, pick
 from hil.jsbsim.linearize import INPUT_NAMES, STATE_NAMES, STATE_UNITS
 from hil.jsbsim.pipeline import Linearization
 
@@ -95,7 +97,7 @@ def _top(lin: Linearization, name: str) -> str:
     t = lin.trim
     desc = (f"JSBSim {lin.source.name} at {t.condition.describe()}, x = [v V0, alpha, q, theta], "
             f"u = [elevator norm, throttle norm], y = [airspeed ({t.condition.airspeed_kind}), pitch]")
-    return _table("format_version = 1", {"name": name, "description": desc}).replace("format_version = 1\n", "format_version = 1\n", 1)
+    return _table("format_version = 1", {"name": name, "description": desc})
 
 
 def _model(lin: Linearization) -> str:
@@ -206,3 +208,16 @@ def _provenance(lin: Linearization) -> str:
     for c_ in lin.comparisons:
         text += "\n" + _table("[[jsbsim.validation]]", {"experiment": c_.experiment.name, "rms_error_pct_of_peak": c_.error_pct})
     return text
+
+
+def make_aircraft_file(lin: Linearization, *, name: str, command: str, rate_hz: float = 50.0) -> tuple[str, StarterChoice]:
+    """The aircraft file text with starter choices picked by :func:`hil.jsbsim.choices.pick`, read back by the design's parser."""
+
+    def build(chosen: list[dict[str, Any]]) -> Aircraft:
+        text = write_aircraft_toml(lin, name=name, command=command, channels=chosen, rule="(being picked)")
+        return parse_aircraft(text, source=f"<aircraft file of {lin.source.name}>")
+
+    choice = pick(build, (lin.elevator, lin.engine), rate_hz=rate_hz)
+    text = write_aircraft_toml(lin, name=name, command=command, channels=choice.channels, rule=choice.rule)
+    parse_aircraft(text, source=f"<aircraft file of {lin.source.name}>")
+    return text, choice

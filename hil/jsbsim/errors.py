@@ -3,27 +3,29 @@
 Hierarchy::
 
     RuntimeError
-    └── SimError (hil.errors)          the simulator cannot start or run as configured
-        └── JSBSimError                a JSBSim model cannot be used as asked
-            ├── JSBSimMissingError     the optional ``jsbsim`` package is not installed
-            ├── ModelNotFoundError     no model of that name or path
-            ├── SocketDirectiveError   the model would open a socket and stripping was refused
-            ├── ConditionError         a flight condition that cannot be read or is out of range
-            ├── TrimError              no straight-and-level trim at the condition
-            │   └── EnvelopeError      the condition is outside the model's level-flight envelope
-            └── ValidationError        the linear model does not match the nonlinear one
+    └── JSBSimError                a JSBSim model cannot be used as asked
+        ├── JSBSimMissingError     the optional ``jsbsim`` package is not installed
+        ├── ModelNotFoundError     no model of that name or path
+        ├── SocketDirectiveError   the model would open a socket and stripping was refused
+        ├── ConditionError         a flight condition that cannot be read or is out of range
+        ├── TrimError              no straight-and-level trim at the condition
+        │   └── EnvelopeError      the condition is outside the model's level-flight envelope
+        └── ValidationError        the linear model does not match the nonlinear one
 """
 
 from __future__ import annotations
-
-from hil.errors import SimError
 
 #: What to tell a user who lacks the optional dependency.
 INSTALL_HINT = "install the JSBSim extra: pip install -e '.[jsbsim]' (or pip install 'jsbsim>=1.3.3,<1.4')"
 
 
-class JSBSimError(SimError):
-    """A JSBSim model cannot be used as asked."""
+class JSBSimError(RuntimeError):
+    """A JSBSim model cannot be used as asked.
+
+    Not a :class:`hil.sim.errors.SimError`: the model tools (load, trim,
+    linearize) do not depend on the simulated vehicle package, so the
+    command line can use them without importing a vehicle.
+    """
 
 
 class JSBSimMissingError(JSBSimError):

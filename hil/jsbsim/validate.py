@@ -9,7 +9,8 @@ both on JSBSim's own step ``dt`` with the command held over each step
     elevator doublet:  +a for doublet_s, then -a for doublet_s, from t = start_s
     throttle step:     +b from t = start_s
 
-For every response ``r`` (airspeed of the file's kind, pitch, angle of attack,
+The nonlinear response is the forced flight minus an unforced flight from the
+same trim. For every response ``r`` (airspeed of the file's kind, pitch, angle of attack,
 pitch rate, deviations from trim) the error is::
 
     error % = 100 * RMS(r_linear - r_nonlinear) / max |r_nonlinear|
@@ -147,8 +148,14 @@ def compare(
     kind: str,
     fresh_fdm: Callable[[], Any],
 ) -> Comparison:
-    """Fly and predict ``experiment``; the error of each response in % of its nonlinear peak."""
-    nonlinear = fly(fresh_fdm(), experiment, kind)
+    """Fly and predict ``experiment``; the error of each response in % of its nonlinear peak.
+
+    The nonlinear response is the forced flight minus an unforced one from the
+    same trim (same steps, no input): what the trimmed model does on its own
+    (fuel burn changing the mass, the trim's residuals) is not the input's response.
+    """
+    unforced = Experiment("unforced", np.zeros_like(experiment.commands), experiment.dt_s)
+    nonlinear = fly(fresh_fdm(), experiment, kind) - fly(fresh_fdm(), unforced, kind)
     linear = predict(model, actuators, experiment, kind)
     peak = np.max(np.abs(nonlinear), axis=0)
     rms = np.sqrt(np.mean((linear - nonlinear) ** 2, axis=0))
