@@ -4,13 +4,21 @@ The rule: the choice structure of ``design/aircraft/navion.toml`` (a
 general-aviation aircraft), with every designer pole and zero multiplied by a
 time-scale factor ``sigma`` (airspeed and pitch channel alike)::
 
-    airspeed: k = 0.01, n = s + 0.8 sigma, d = s (s + 0.5 sigma)(s + sigma),
+    airspeed: n = s + 0.8 sigma, d = s (s + 0.5 sigma)(s + sigma),
               t = (s + 0.3 sigma)(s + 1.5 sigma), q = 10
-    pitch:    k = 0.1,  n = 1, d = s (s + 2 sigma)(s + 3 sigma),
+    pitch:    n = 1, d = s (s + 2 sigma)(s + 3 sigma),
               t = (s + 1.2 sigma)(s + 4 sigma), q = 20
 
+and each decoupler gain ``k_i`` chosen so that the decoupled channel (25)
+``k_i n_i det G0 / (d_i Delta)`` has magnitude 1 at the channel's slowest
+``t`` root, ``omega_i = 0.3 sigma`` (airspeed) and ``1.2 sigma`` (pitch) rad/s
+(navion's fixed k = 0.01, 0.1 suit only navion's units and size: on the 737
+they leave a closed-loop pole at -0.0004 1/s);
+
 taking, of the ``sigma`` in :data:`SCALES` that ``design.pipeline.design_controller``
-accepts at ``rate_hz``, the one whose sampled loop *with the measured
+accepts at ``rate_hz`` and whose predicted peak actuator demand for the
+reference steps (1 m/s of airspeed, 1 degree of pitch) stays within each
+actuator's headroom ``min(max - trim, trim - min)``, the one whose sampled loop *with the measured
 actuators* (each first-order lag a state, each transport delay a shift
 register of whole controller steps) has the smallest spectral radius, which
 must be below 1 (ties: the slower). The design itself does not see the
@@ -31,6 +39,7 @@ import numpy as np
 from design.aircraft_file import Aircraft
 from design.errors import DesignError
 from design.pipeline import ControllerDesign, design_controller
+from design.transfer import transfer_matrix
 from hil.jsbsim.actuators import ActuatorFit
 from hil.jsbsim.errors import JSBSimError
 from hil.jsbsim.validate import augmented, zoh
@@ -39,20 +48,44 @@ from hil.jsbsim.validate import augmented, zoh
 SCALES = (0.5, 0.7, 1.0, 1.5, 2.0)
 
 
-def channels(sigma: float) -> list[dict[str, Any]]:
-    """The two ``[[design.channels]]`` tables for time-scale ``sigma`` (see module doc)."""
+#: Where each channel's decoupled magnitude is set to 1: its slowest t root, per unit sigma (rad/s).
+_UNIT_GAIN_AT = (0.3, 1.2)
+
+
+def channels(sigma: float, k: Sequence[float] = (0.01, 0.1)) -> list[dict[str, Any]]:
+    """The two ``[[design.channels]]`` tables for time-scale ``sigma`` and gains ``k`` (see module doc)."""
     s = float(sigma)
     return [
-        {"output": "airspeed", "k": 0.01, "n": {"roots": [-0.8 * s]}, "d": {"roots": [0.0, -0.5 * s, -1.0 * s]},
+        {"output": "airspeed", "k": float(k[0]), "n": {"roots": [-0.8 * s]}, "d": {"roots": [0.0, -0.5 * s, -1.0 * s]},
          "t": {"roots": [-0.3 * s, -1.5 * s]}, "q": 10.0},
-        {"output": "pitch", "k": 0.1, "n": {"coefficients": [1.0]}, "d": {"roots": [0.0, -2.0 * s, -3.0 * s]},
+        {"output": "pitch", "k": float(k[1]), "n": {"coefficients": [1.0]}, "d": {"roots": [0.0, -2.0 * s, -3.0 * s]},
          "t": {"roots": [-1.2 * s, -4.0 * s]}, "q": 20.0},
     ]
 
 
+def unit_gains(aircraft: Aircraft, sigma: float) -> tuple[float, float]:
+    """``k_i`` with ``|k_i n_i(j w_i) det G0(j w_i) / (d_i(j w_i) Delta(j w_i))| = 1``, ``w_i`` of :data:`_UNIT_GAIN_AT`."""
+    tm = transfer_matrix(aircraft.F, aircraft.G, aircraft.H)
+    gains = []
+    for table, at in zip(channels(sigma), _UNIT_GAIN_AT):
+        s = 1j * at * sigma
+        n = np.polyval(_poly(table["n"]), s)
+        d = np.polyval(_poly(table["d"]), s)
+        magnitude = abs(n * np.polyval(tm.det_G0, s) / (d * np.polyval(tm.delta, s)))
+        if not np.isfinite(magnitude) or magnitude == 0.0:
+            raise JSBSimError(f"the decoupled {table['output']} channel has no gain at {at * sigma:g} rad/s (det G0 = 0 there)")
+        gains.append(1.0 / magnitude)
+    return gains[0], gains[1]
+
+
+def _poly(table: dict[str, Any]) -> np.ndarray:
+    return np.poly(table["roots"]) if "roots" in table else np.asarray(table["coefficients"], dtype=float)
+
+
 def rule_text(sigma: float, rate_hz: float) -> str:
-    return (f"navion.toml's choices with every designer root scaled by sigma = {sigma:g}: of {list(SCALES)}, "
-            f"the one the design accepts at {rate_hz:g} Hz whose sampled loop with the measured actuator lags "
+    return (f"navion.toml's choices with every designer root scaled by sigma = {sigma:g} and each k_i giving the "
+            f"decoupled channel unit gain at its slowest t root: of sigma in {list(SCALES)}, the one the design accepts at {rate_hz:g} Hz, "
+            "within the actuators' headroom for 1 m/s and 1 deg steps, whose sampled loop with the measured actuator lags "
             "and delays has the smallest spectral radius (hil/jsbsim/choices.py)")
 
 
@@ -87,6 +120,24 @@ def loop_radius_with_actuators(aircraft: Aircraft, design: ControllerDesign, act
     return float(np.max(np.abs(np.linalg.eigvals(big))))
 
 
+#: Reference steps of the authority check, engineering units per output (m/s, rad).
+REFERENCE_STEPS = {"airspeed": 1.0, "pitch": np.radians(1.0)}
+
+
+def _authority_exceeded(aircraft: Aircraft, design: ControllerDesign) -> str:
+    """'' if every reference step's peak actuator demand fits the headroom, else what does not."""
+    problems = []
+    for output, metrics in zip(aircraft.outputs, design.verification.step):
+        step_model = REFERENCE_STEPS[output.name] / output.per_model_unit
+        for signal, peak in zip(aircraft.inputs, metrics.peak_actuator):
+            demand = abs(float(peak)) * step_model * signal.per_model_unit
+            headroom = min(signal.max - signal.trim, signal.trim - signal.min)
+            if demand > headroom:
+                problems.append(f"a {REFERENCE_STEPS[output.name]:.3g} {output.unit} {output.name} step needs {demand:.3g} "
+                                f"{signal.unit} of {signal.name}, headroom {headroom:.3g}")
+    return "; ".join(problems)
+
+
 @dataclass(frozen=True)
 class StarterChoice:
     sigma: float
@@ -104,13 +155,18 @@ def pick(
     """The scale of :data:`SCALES` picked by the rule (module doc); :class:`JSBSimError` if none passes."""
     tried = []
     best: StarterChoice | None = None
+    plant = build(channels(1.0))
     for sigma in SCALES:
-        chosen = channels(sigma)
         try:
+            chosen = channels(sigma, unit_gains(plant, sigma))
             aircraft = build(chosen)
             design = design_controller(aircraft, rate_hz=rate_hz)
         except DesignError as exc:
             tried.append(f"sigma {sigma:g}: design refused ({exc})")
+            continue
+        over = _authority_exceeded(aircraft, design)
+        if over:
+            tried.append(f"sigma {sigma:g}: {over}")
             continue
         radius = loop_radius_with_actuators(aircraft, design, actuators)
         tried.append(f"sigma {sigma:g}: loop with actuators spectral radius {radius:.6f}")
