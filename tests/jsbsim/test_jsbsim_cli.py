@@ -71,3 +71,36 @@ def test_without_jsbsim_the_command_says_how_to_install_it(tmp_path):
                             timeout=120)
     assert result.returncode == 2, result.stderr
     assert "Error: the jsbsim package is not installed" in result.stderr and "pip install -e '.[jsbsim]'" in result.stderr
+
+
+SHIPPED_JSBSIM = ("c172p", "737")
+
+
+@pytest.mark.parametrize("name", SHIPPED_JSBSIM)
+def test_shipped_jsbsim_aircraft_files_design_and_state_what_made_them(name, capsys):
+    from design.aircraft_file import builtin_aircraft_path
+
+    path = builtin_aircraft_path(name)
+    text = path.read_text()
+    assert text.startswith(f"# Made by: autopilot linearize --jsbsim {name} ")
+    data = tomllib.loads(text)
+    assert data["jsbsim"]["model"] == name and data["jsbsim"]["jsbsim_version"].startswith("1.3.")
+    assert all(v["rms_error_pct_of_peak"][k] <= 10.0 for v in data["jsbsim"]["validation"] for k in ("airspeed", "pitch"))
+    assert main(["design", str(path)]) == 0
+    assert "stable: True" in capsys.readouterr().out
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not HAVE_JSBSIM, reason="jsbsim is not installed")
+def test_the_shipped_c172p_file_is_what_its_header_command_makes(tmp_path, capsys):
+    import numpy as np
+
+    from design.aircraft_file import builtin_aircraft_path, read_aircraft_file
+
+    shipped = read_aircraft_file(builtin_aircraft_path("c172p"))
+    out = tmp_path / "again.toml"
+    assert main(["linearize", "--jsbsim", "c172p", "--airspeed", "100kt", "--altitude", "4000ft", "--out", str(out)]) == 0
+    again = read_aircraft_file(out)
+    np.testing.assert_allclose(again.F, shipped.F, rtol=1e-6, atol=1e-9)
+    np.testing.assert_allclose(again.G, shipped.G, rtol=1e-6, atol=1e-9)
+    assert [c.k for c in again.channels] == pytest.approx([c.k for c in shipped.channels], rel=1e-6)
