@@ -50,25 +50,27 @@ class ActuatorFit:
     """
 
     name: str
-    kind: str                      # "first_order" or "direct"
+    kind: str  # "first_order" or "direct"
     time_constant_s: float
     delay_s: float
     lag_only_time_constant_s: float
     gain: float
     rms_fit_pct: float
-    measured: str                  # what was stepped and read
+    measured: str  # what was stepped and read
 
     @property
     def has_dynamics(self) -> bool:
         return self.kind == "first_order"
 
 
-def fit_first_order(t_s: np.ndarray, response: np.ndarray, *, direct_fraction: float = 0.95) -> tuple[str, float, float, float, float, float]:
+def fit_first_order(
+    t_s: np.ndarray, response: np.ndarray, *, direct_fraction: float = 0.95
+) -> tuple[str, float, float, float, float, float]:
     """Fit ``K (1 - exp(-(t - d) / tau))``; returns kind, tau, d, tau of a lag-only fit, K, RMS % of K.
 
     ``t_s`` are the sample times after the step (the first is one step after it).
     """
-    final = float(np.mean(response[-max(1, len(response) // 20):]))
+    final = float(np.mean(response[-max(1, len(response) // 20) :]))
     if final == 0.0:
         return "direct", 0.0, 0.0, 0.0, 0.0, 0.0
     if abs(response[0]) >= direct_fraction * abs(final):
@@ -81,11 +83,15 @@ def fit_first_order(t_s: np.ndarray, response: np.ndarray, *, direct_fraction: f
         return gain * (1.0 - np.exp(-np.clip(t_s - delay, 0.0, None) / tau))
 
     span = float(t_s[-1])
-    lag_only = least_squares(lambda p: model(p, False) - response, [final, span / 5.0],
-                             bounds=([-np.inf, 1e-4], [np.inf, 10 * span]))
-    full = least_squares(lambda p: model(p, True) - response, [final, lag_only.x[1], 0.0],
-                         bounds=([-np.inf, 1e-4, 0.0], [np.inf, 10 * span, span / 2]))
-    rms = float(np.sqrt(np.mean(full.fun ** 2)) / abs(full.x[0]) * 100.0)
+    lag_only = least_squares(
+        lambda p: model(p, False) - response, [final, span / 5.0], bounds=([-np.inf, 1e-4], [np.inf, 10 * span])
+    )
+    full = least_squares(
+        lambda p: model(p, True) - response,
+        [final, lag_only.x[1], 0.0],
+        bounds=([-np.inf, 1e-4, 0.0], [np.inf, 10 * span, span / 2]),
+    )
+    rms = float(np.sqrt(np.mean(full.fun**2)) / abs(full.x[0]) * 100.0)
     return "first_order", float(full.x[1]), float(full.x[2]), float(lag_only.x[1]), float(full.x[0]), rms
 
 
@@ -109,15 +115,23 @@ def measure_engine(fdm: Any, *, throttle_step_norm: float = 0.02, duration_s: fl
     for i in range(n):
         fdm[f"fcs/throttle-cmd-norm[{i}]"] = start + step
     dt = fdm.get_delta_t()
-    count = int(round(duration_s / dt))
+    count = round(duration_s / dt)
     response = np.empty(count)
     for k in range(count):
         fdm.run()
         response[k] = total_thrust_n(fdm) - before
     t_s = dt * np.arange(1, count + 1)
     kind, tau, delay, tau_lag, gain, rms = fit_first_order(t_s, response)
-    return ActuatorFit("throttle", kind, tau, delay, tau_lag, gain / step, rms,
-                       f"summed thrust after a {step:+g} throttle step, airframe frozen at trim")
+    return ActuatorFit(
+        "throttle",
+        kind,
+        tau,
+        delay,
+        tau_lag,
+        gain / step,
+        rms,
+        f"summed thrust after a {step:+g} throttle step, airframe frozen at trim",
+    )
 
 
 def elevator_position_property(fdm: Any) -> str:
@@ -134,12 +148,20 @@ def measure_elevator(fdm: Any, *, elevator_step_norm: float = 0.05, duration_s: 
     before = fdm[prop]
     fdm["fcs/elevator-cmd-norm"] = fdm["fcs/elevator-cmd-norm"] + elevator_step_norm
     dt = fdm.get_delta_t()
-    count = int(round(duration_s / dt))
+    count = round(duration_s / dt)
     response = np.empty(count)
     for k in range(count):
         fdm.run()
         response[k] = fdm[prop] - before
     t_s = dt * np.arange(1, count + 1)
     kind, tau, delay, tau_lag, gain, rms = fit_first_order(t_s, response)
-    return ActuatorFit("elevator", kind, tau, delay, tau_lag, gain / elevator_step_norm, rms,
-                       f"{prop} after a {elevator_step_norm:+g} fcs/elevator-cmd-norm step")
+    return ActuatorFit(
+        "elevator",
+        kind,
+        tau,
+        delay,
+        tau_lag,
+        gain / elevator_step_norm,
+        rms,
+        f"{prop} after a {elevator_step_norm:+g} fcs/elevator-cmd-norm step",
+    )

@@ -75,9 +75,10 @@ def write_aircraft_toml(
     """The aircraft file text, with ``command`` in its header and ``rule`` stating how ``channels`` were picked."""
     t = lin.trim
     kind = t.condition.airspeed_kind
+    where = "shipped with the jsbsim package" if lin.source.shipped else str(lin.source.folder)
     header = [
         f"# Made by: {command}",
-        f"# JSBSim {lin.jsbsim_version} model {lin.source.name!r} ({'shipped with the jsbsim package' if lin.source.shipped else lin.source.folder}),",
+        f"# JSBSim {lin.jsbsim_version} model {lin.source.name!r} ({where}),",
         f"# trimmed straight and level at {t.condition.describe()} by JSBSim's FGTrim (full),",
         "# linearized by JSBSim's FGLinearization and reduced to x = [v, alpha, q, theta] (v = (Vt - Vt0)/Vt0),",
         "# u = [elevator, throttle] (hil/jsbsim/linearize.py). Actuators measured on the nonlinear model",
@@ -85,8 +86,10 @@ def write_aircraft_toml(
         f"# Starter design choices: {rule}",
     ]
     if lin.stripped:
-        header.append("# Directives stripped before loading (no socket, no output file): "
-                      + "; ".join(d.describe() for d in lin.stripped))
+        header.append(
+            "# Directives stripped before loading (no socket, no output file): "
+            + "; ".join(d.describe() for d in lin.stripped)
+        )
     parts = ["\n".join(header), _top(lin, name), _model(lin), _inputs(lin), _outputs(lin, kind)]
     parts += [_channel(ch) for ch in channels]
     parts += [_actuators(lin), _simulator(lin), _provenance(lin)]
@@ -95,8 +98,10 @@ def write_aircraft_toml(
 
 def _top(lin: Linearization, name: str) -> str:
     t = lin.trim
-    desc = (f"JSBSim {lin.source.name} at {t.condition.describe()}, x = [v V0, alpha, q, theta], "
-            f"u = [elevator norm, throttle norm], y = [airspeed ({t.condition.airspeed_kind}), pitch]")
+    desc = (
+        f"JSBSim {lin.source.name} at {t.condition.describe()}, x = [v V0, alpha, q, theta], "
+        f"u = [elevator norm, throttle norm], y = [airspeed ({t.condition.airspeed_kind}), pitch]"
+    )
     return _table("format_version = 1", {"name": name, "description": desc})
 
 
@@ -121,15 +126,29 @@ def _command_rate(lin: Linearization, span: float) -> float:
 def _inputs(lin: Linearization) -> str:
     t, s = lin.trim, lin.surface
     elevator = {
-        "name": INPUT_NAMES[0], "unit": "norm", "model_unit": "norm", "per_model_unit": 1.0,
-        "trim": t.elevator_norm, "min": -1.0, "max": 1.0, "rate_limit_per_s": _command_rate(lin, 2.0),
-        "sign": (f"positive trailing edge down (nose down, G[2][0] < 0); fcs/elevator-cmd-norm + fcs/pitch-trim-cmd-norm "
-                 f"(trim holds the pitch trim at {t.pitch_trim_norm:.6g}); surface {s.at_minus_one_rad:.4g} rad at -1, "
-                 f"{s.at_plus_one_rad:.4g} rad at +1"),
+        "name": INPUT_NAMES[0],
+        "unit": "norm",
+        "model_unit": "norm",
+        "per_model_unit": 1.0,
+        "trim": t.elevator_norm,
+        "min": -1.0,
+        "max": 1.0,
+        "rate_limit_per_s": _command_rate(lin, 2.0),
+        "sign": (
+            f"positive trailing edge down (nose down, G[2][0] < 0); fcs/elevator-cmd-norm + fcs/pitch-trim-cmd-norm "
+            f"(trim holds the pitch trim at {t.pitch_trim_norm:.6g}); surface {s.at_minus_one_rad:.4g} rad at -1, "
+            f"{s.at_plus_one_rad:.4g} rad at +1"
+        ),
     }
     throttle = {
-        "name": INPUT_NAMES[1], "unit": "norm", "model_unit": "norm", "per_model_unit": 1.0,
-        "trim": t.throttle_norm, "min": 0.0, "max": 1.0, "rate_limit_per_s": _command_rate(lin, 1.0),
+        "name": INPUT_NAMES[1],
+        "unit": "norm",
+        "model_unit": "norm",
+        "per_model_unit": 1.0,
+        "trim": t.throttle_norm,
+        "min": 0.0,
+        "max": 1.0,
+        "rate_limit_per_s": _command_rate(lin, 1.0),
         "sign": f"positive more thrust; 0 idle, 1 full; every engine ({t.engines}) alike",
     }
     return _table("[[inputs]]", elevator) + "\n" + _table("[[inputs]]", throttle)
@@ -140,13 +159,24 @@ def _outputs(lin: Linearization, kind: str) -> str:
     speed = t.airspeed_m_s(kind)
     lo, hi = AIRSPEED_ENVELOPE
     airspeed = {
-        "name": "airspeed", "unit": "m/s", "model_unit": "V0", "per_model_unit": lin.model.airspeed_per_v[kind],
-        "trim": speed, "min": lo * speed, "max": hi * speed, "kind": kind,
+        "name": "airspeed",
+        "unit": "m/s",
+        "model_unit": "V0",
+        "per_model_unit": lin.model.airspeed_per_v[kind],
+        "trim": speed,
+        "min": lo * speed,
+        "max": hi * speed,
+        "kind": kind,
         "sign": f"{kind} airspeed; per_model_unit = Vt0 d({kind})/d(true) at the trim altitude",
     }
     pitch = {
-        "name": "pitch", "unit": "rad", "model_unit": "rad", "per_model_unit": 1.0,
-        "trim": t.theta_rad, "min": t.theta_rad - PITCH_ENVELOPE_RAD, "max": t.theta_rad + PITCH_ENVELOPE_RAD,
+        "name": "pitch",
+        "unit": "rad",
+        "model_unit": "rad",
+        "per_model_unit": 1.0,
+        "trim": t.theta_rad,
+        "min": t.theta_rad - PITCH_ENVELOPE_RAD,
+        "max": t.theta_rad + PITCH_ENVELOPE_RAD,
         "sign": "positive nose up",
     }
     return _table("[[outputs]]", airspeed) + "\n" + _table("[[outputs]]", pitch)
@@ -158,9 +188,14 @@ def _channel(choice: Mapping[str, Any]) -> str:
 
 def _actuator_items(fit: Any, wire: tuple[float, float]) -> dict[str, Any]:
     return {
-        "kind": fit.kind, "time_constant_s": fit.time_constant_s, "delay_s": fit.delay_s,
-        "lag_only_time_constant_s": fit.lag_only_time_constant_s, "rms_fit_pct": fit.rms_fit_pct,
-        "wire_min": wire[0], "wire_max": wire[1], "measured": fit.measured,
+        "kind": fit.kind,
+        "time_constant_s": fit.time_constant_s,
+        "delay_s": fit.delay_s,
+        "lag_only_time_constant_s": fit.lag_only_time_constant_s,
+        "rms_fit_pct": fit.rms_fit_pct,
+        "wire_min": wire[0],
+        "wire_max": wire[1],
+        "measured": fit.measured,
     }
 
 
@@ -172,7 +207,8 @@ def _actuators(lin: Linearization) -> str:
         "# and the wire range each command maps to (HIL_ACTUATOR_CONTROLS). Separate from [[inputs]]\n"
         "# on purpose: the actuator description of the aircraft file is being designed (issue 19).\n"
         + _table("[actuators.elevator]", _actuator_items(lin.elevator, (-1.0, 1.0)))
-        + "\n" + _table("[actuators.throttle]", engine)
+        + "\n"
+        + _table("[actuators.throttle]", engine)
     )
 
 
@@ -182,7 +218,10 @@ def _simulator(lin: Linearization) -> str:
     return (
         _table("[simulator]", {"altitude_m": lin.trim.condition.altitude_m, "course_deg": 90.0})
         + "\n# Lag-only fits of [actuators.*] (one JSBSim step where the model's response is direct)\n"
-        + _table("[simulator.actuators]", {"elevator_time_constant_s": elevator_tau, "throttle_time_constant_s": throttle_tau})
+        + _table(
+            "[simulator.actuators]",
+            {"elevator_time_constant_s": elevator_tau, "throttle_time_constant_s": throttle_tau},
+        )
     )
 
 
@@ -190,28 +229,46 @@ def _provenance(lin: Linearization) -> str:
     t = lin.trim
     c = t.condition
     top = {
-        "model": lin.source.name, "jsbsim_version": lin.jsbsim_version, "shipped": lin.source.shipped,
-        "airspeed_kind": c.airspeed_kind, "airspeed_m_s": c.airspeed_m_s, "altitude_m": c.altitude_m,
-        "dt_s": lin.dt_s, "linearization": "FGLinearization", "stripped_directives": [d.describe() for d in lin.stripped],
+        "model": lin.source.name,
+        "jsbsim_version": lin.jsbsim_version,
+        "shipped": lin.source.shipped,
+        "airspeed_kind": c.airspeed_kind,
+        "airspeed_m_s": c.airspeed_m_s,
+        "altitude_m": c.altitude_m,
+        "dt_s": lin.dt_s,
+        "linearization": "FGLinearization",
+        "stripped_directives": [d.describe() for d in lin.stripped],
     }
     trim = {
-        "true_airspeed_m_s": t.true_airspeed_m_s, "calibrated_airspeed_m_s": t.calibrated_airspeed_m_s,
-        "equivalent_airspeed_m_s": t.equivalent_airspeed_m_s, "mach": t.mach, "alpha_rad": t.alpha_rad,
-        "theta_rad": t.theta_rad, "elevator_norm": t.elevator_norm, "pitch_trim_norm": t.pitch_trim_norm,
-        "throttle_norm": t.throttle_norm, "mass_kg": t.mass_kg,
+        "true_airspeed_m_s": t.true_airspeed_m_s,
+        "calibrated_airspeed_m_s": t.calibrated_airspeed_m_s,
+        "equivalent_airspeed_m_s": t.equivalent_airspeed_m_s,
+        "mach": t.mach,
+        "alpha_rad": t.alpha_rad,
+        "theta_rad": t.theta_rad,
+        "elevator_norm": t.elevator_norm,
+        "pitch_trim_norm": t.pitch_trim_norm,
+        "throttle_norm": t.throttle_norm,
+        "mass_kg": t.mass_kg,
         "residual_udot_vdot_wdot_m_s2": list(t.residual_linear_m_s2),
         "residual_pdot_qdot_rdot_rad_s2": list(t.residual_angular_rad_s2),
     }
-    modes = {m.name.replace(" ", "_"): {"frequency_rad_s": m.natural_frequency_rad_s, "damping": m.damping_ratio}
-             for m in lin.model.modes()}
+    modes = {
+        m.name.replace(" ", "_"): {"frequency_rad_s": m.natural_frequency_rad_s, "damping": m.damping_ratio}
+        for m in lin.model.modes()
+    }
     text = _table("[jsbsim]", top) + "\n" + _table("[jsbsim.trim]", trim) + "\n" + _table("[jsbsim.modes]", modes)
     for c_ in lin.comparisons:
-        text += "\n" + _table("[[jsbsim.validation]]", {"experiment": c_.experiment.name, "rms_error_pct_of_peak": c_.error_pct})
+        text += "\n" + _table(
+            "[[jsbsim.validation]]", {"experiment": c_.experiment.name, "rms_error_pct_of_peak": c_.error_pct}
+        )
     return text
 
 
-def make_aircraft_file(lin: Linearization, *, name: str, command: str, rate_hz: float = 50.0) -> tuple[str, StarterChoice]:
-    """The aircraft file text with starter choices picked by :func:`hil.jsbsim.choices.pick`, read back by the design's parser."""
+def make_aircraft_file(
+    lin: Linearization, *, name: str, command: str, rate_hz: float = 50.0
+) -> tuple[str, StarterChoice]:
+    """The aircraft file text, starter choices picked by :func:`hil.jsbsim.choices.pick`, read back by the design."""
 
     def build(chosen: list[dict[str, Any]]) -> Aircraft:
         text = write_aircraft_toml(lin, name=name, command=command, channels=chosen, rule="(being picked)")

@@ -56,24 +56,38 @@ def channels(sigma: float, k: Sequence[float] = (0.01, 0.1)) -> list[dict[str, A
     """The two ``[[design.channels]]`` tables for time-scale ``sigma`` and gains ``k`` (see module doc)."""
     s = float(sigma)
     return [
-        {"output": "airspeed", "k": float(k[0]), "n": {"roots": [-0.8 * s]}, "d": {"roots": [0.0, -0.5 * s, -1.0 * s]},
-         "t": {"roots": [-0.3 * s, -1.5 * s]}, "q": 10.0},
-        {"output": "pitch", "k": float(k[1]), "n": {"coefficients": [1.0]}, "d": {"roots": [0.0, -2.0 * s, -3.0 * s]},
-         "t": {"roots": [-1.2 * s, -4.0 * s]}, "q": 20.0},
+        {
+            "output": "airspeed",
+            "k": float(k[0]),
+            "n": {"roots": [-0.8 * s]},
+            "d": {"roots": [0.0, -0.5 * s, -1.0 * s]},
+            "t": {"roots": [-0.3 * s, -1.5 * s]},
+            "q": 10.0,
+        },
+        {
+            "output": "pitch",
+            "k": float(k[1]),
+            "n": {"coefficients": [1.0]},
+            "d": {"roots": [0.0, -2.0 * s, -3.0 * s]},
+            "t": {"roots": [-1.2 * s, -4.0 * s]},
+            "q": 20.0,
+        },
     ]
 
 
 def unit_gains(aircraft: Aircraft, sigma: float) -> tuple[float, float]:
-    """``k_i`` with ``|k_i n_i(j w_i) det G0(j w_i) / (d_i(j w_i) Delta(j w_i))| = 1``, ``w_i`` of :data:`_UNIT_GAIN_AT`."""
+    """``k_i`` with ``|k_i n_i det G0 / (d_i Delta)| = 1`` at ``s = j w_i``, ``w_i`` of :data:`_UNIT_GAIN_AT`."""
     tm = transfer_matrix(aircraft.F, aircraft.G, aircraft.H)
     gains = []
-    for table, at in zip(channels(sigma), _UNIT_GAIN_AT):
+    for table, at in zip(channels(sigma), _UNIT_GAIN_AT, strict=True):
         s = 1j * at * sigma
         n = np.polyval(_poly(table["n"]), s)
         d = np.polyval(_poly(table["d"]), s)
         magnitude = abs(n * np.polyval(tm.det_G0, s) / (d * np.polyval(tm.delta, s)))
         if not np.isfinite(magnitude) or magnitude == 0.0:
-            raise JSBSimError(f"the decoupled {table['output']} channel has no gain at {at * sigma:g} rad/s (det G0 = 0 there)")
+            raise JSBSimError(
+                f"the decoupled {table['output']} channel has no gain at {at * sigma:g} rad/s (det G0 = 0 there)"
+            )
         gains.append(1.0 / magnitude)
     return gains[0], gains[1]
 
@@ -83,10 +97,13 @@ def _poly(table: dict[str, Any]) -> np.ndarray:
 
 
 def rule_text(sigma: float, rate_hz: float) -> str:
-    return (f"navion.toml's choices with every designer root scaled by sigma = {sigma:g} and each k_i giving the "
-            f"decoupled channel unit gain at its slowest t root: of sigma in {list(SCALES)}, the one the design accepts at {rate_hz:g} Hz, "
-            "within the actuators' headroom for 1 m/s and 1 deg steps, whose sampled loop with the measured actuator lags "
-            "and delays has the smallest spectral radius (hil/jsbsim/choices.py)")
+    return (
+        f"navion.toml's choices with every designer root scaled by sigma = {sigma:g} and each k_i giving the "
+        f"decoupled channel unit gain at its slowest t root: of sigma in {list(SCALES)}, "
+        f"the one the design accepts at {rate_hz:g} Hz, "
+        "within the actuators' headroom for 1 m/s and 1 deg steps, whose sampled loop with the measured actuator lags "
+        "and delays has the smallest spectral radius (hil/jsbsim/choices.py)"
+    )
 
 
 def loop_radius_with_actuators(aircraft: Aircraft, design: ControllerDesign, actuators: Sequence[ActuatorFit]) -> float:
@@ -95,7 +112,7 @@ def loop_radius_with_actuators(aircraft: Aircraft, design: ControllerDesign, act
     h = np.hstack([aircraft.H, np.zeros((aircraft.H.shape[0], a.shape[0] - aircraft.F.shape[0]))])
     dt = design.dt_s
     phi, gam = zoh(a, b, dt)
-    shifts = [int(round(act.delay_s / dt)) for act in actuators]
+    shifts = [round(act.delay_s / dt) for act in actuators]
     n, m, nd = phi.shape[0], gam.shape[1], sum(shifts)
     kd = design.discrete
     nk = kd.A.shape[0]
@@ -103,7 +120,7 @@ def loop_radius_with_actuators(aircraft: Aircraft, design: ControllerDesign, act
     big = np.zeros((total, total))
     big[:n, :n] = phi
     # the controller's command u[k] = C xk[k] - D H x[k] (e = r - y with r = 0), per input delayed or direct
-    u_rows = np.hstack([-kd.D @ h, np.zeros((m, nd)), kd.C])   # command as a function of the loop state
+    u_rows = np.hstack([-kd.D @ h, np.zeros((m, nd)), kd.C])  # command as a function of the loop state
     offset = n
     for j, shift in enumerate(shifts):
         if shift == 0:
@@ -115,8 +132,8 @@ def loop_radius_with_actuators(aircraft: Aircraft, design: ControllerDesign, act
             big[offset + i, offset + i - 1] = 1.0
         big[:n, offset + shift - 1] += gam[:, j]
         offset += shift
-    big[n + nd:, :n] = -kd.B @ h
-    big[n + nd:, n + nd:] = kd.A
+    big[n + nd :, :n] = -kd.B @ h
+    big[n + nd :, n + nd :] = kd.A
     return float(np.max(np.abs(np.linalg.eigvals(big))))
 
 
@@ -127,14 +144,16 @@ REFERENCE_STEPS = {"airspeed": 1.0, "pitch": np.radians(1.0)}
 def _authority_exceeded(aircraft: Aircraft, design: ControllerDesign) -> str:
     """'' if every reference step's peak actuator demand fits the headroom, else what does not."""
     problems = []
-    for output, metrics in zip(aircraft.outputs, design.verification.step):
+    for output, metrics in zip(aircraft.outputs, design.verification.step, strict=True):
         step_model = REFERENCE_STEPS[output.name] / output.per_model_unit
-        for signal, peak in zip(aircraft.inputs, metrics.peak_actuator):
+        for signal, peak in zip(aircraft.inputs, metrics.peak_actuator, strict=True):
             demand = abs(float(peak)) * step_model * signal.per_model_unit
             headroom = min(signal.max - signal.trim, signal.trim - signal.min)
             if demand > headroom:
-                problems.append(f"a {REFERENCE_STEPS[output.name]:.3g} {output.unit} {output.name} step needs {demand:.3g} "
-                                f"{signal.unit} of {signal.name}, headroom {headroom:.3g}")
+                problems.append(
+                    f"a {REFERENCE_STEPS[output.name]:.3g} {output.unit} {output.name} step needs {demand:.3g} "
+                    f"{signal.unit} of {signal.name}, headroom {headroom:.3g}"
+                )
     return "; ".join(problems)
 
 

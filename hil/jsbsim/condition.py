@@ -26,7 +26,11 @@ AIRSPEED_KINDS = ("true", "indicated", "equivalent")
 #: JSBSim initial-condition property (knots) per airspeed kind.
 IC_PROPERTY_KTS = {"true": "ic/vt-kts", "indicated": "ic/vc-kts", "equivalent": "ic/ve-kts"}
 #: JSBSim run-time property (knots) per airspeed kind.
-SPEED_PROPERTY_KTS = {"true": "velocities/vtrue-kts", "indicated": "velocities/vc-kts", "equivalent": "velocities/ve-kts"}
+SPEED_PROPERTY_KTS = {
+    "true": "velocities/vtrue-kts",
+    "indicated": "velocities/vc-kts",
+    "equivalent": "velocities/ve-kts",
+}
 #: Short label per kind, as pilots write it (KTAS, KCAS, KEAS).
 KIND_LABEL = {"true": "TAS", "indicated": "CAS", "equivalent": "EAS"}
 
@@ -43,7 +47,10 @@ def parse_quantity(text: str, units: dict[str, float], what: str) -> float:
     """``"100kt"`` -> 51.44 (SI), refusing unknown units with the allowed list."""
     match = _NUMBER_UNIT.match(str(text))
     if match is None or match.group(2).lower() not in units:
-        raise ConditionError(f"{what}: cannot read {text!r}; write a number with a unit, one of {sorted(units)} (e.g. 100{next(iter(units))})")
+        raise ConditionError(
+            f"{what}: cannot read {text!r}; write a number with a unit, one of {sorted(units)} "
+            f"(e.g. 100{next(iter(units))})"
+        )
     return float(match.group(1)) * units[match.group(2).lower()]
 
 

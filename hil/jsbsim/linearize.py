@@ -64,7 +64,7 @@ class LinearModel:
     F: np.ndarray
     G: np.ndarray
     true_airspeed_m_s: float
-    airspeed_per_v: dict[str, float]   # m/s of each airspeed kind per unit of v (Vt0 d kind / d Vt)
+    airspeed_per_v: dict[str, float]  # m/s of each airspeed kind per unit of v (Vt0 d kind / d Vt)
     full_names: tuple[str, ...]
 
     def modes(self) -> list[Mode]:

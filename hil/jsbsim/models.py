@@ -72,14 +72,18 @@ class ModelSource:
 def find_model(model: str) -> ModelSource:
     """Resolve a model name (shipped) or path (user folder or file); :class:`ModelNotFoundError` otherwise."""
     if not model or not str(model).strip():
-        raise ModelNotFoundError("no JSBSim model named: give a shipped model name (e.g. c172p) or a path to a model folder")
+        raise ModelNotFoundError(
+            "no JSBSim model named: give a shipped model name (e.g. c172p) or a path to a model folder"
+        )
     path = Path(model).expanduser()
     if path.suffix == ".xml" and path.is_file():
         return ModelSource(path.stem, path.parent, path, shipped=False)
     if path.is_dir():
         xml = path / f"{path.name}.xml"
         if not xml.is_file():
-            raise ModelNotFoundError(f"JSBSim model folder {str(path)!r} has no {xml.name} (a model folder X/ holds X/X.xml)")
+            raise ModelNotFoundError(
+                f"JSBSim model folder {str(path)!r} has no {xml.name} (a model folder X/ holds X/X.xml)"
+            )
         return ModelSource(path.name, path, xml, shipped=False)
     if "/" in str(model) or str(model).endswith(".xml"):
         raise ModelNotFoundError(f"JSBSim model path {str(model)!r} does not exist")
@@ -170,7 +174,9 @@ def _shared_root(source: ModelSource) -> Path:
             found = find_directives(candidate / shared_dir)
             if found:
                 listed = "; ".join(d.describe() for d in found)
-                raise SocketDirectiveError(f"{candidate / shared_dir} holds input/output directives ({listed}); refused")
+                raise SocketDirectiveError(
+                    f"{candidate / shared_dir} holds input/output directives ({listed}); refused"
+                )
     return candidate
 
 
@@ -230,7 +236,7 @@ def _collecting_logger(jsbsim: Any, log: MessageLog) -> Any:
         def message(self, message: str) -> None:
             self._parts.append(message)
 
-        def format(self, format: Any) -> None:  # noqa: A002 - the name JSBSim calls
+        def format(self, format: Any) -> None:
             return None
 
         def flush(self) -> None:

@@ -52,7 +52,7 @@ def _surface_range(fdm: Any, pitch_trim: float) -> SurfaceRange:
     ends = []
     for total in (-1.0, 1.0):
         fdm["fcs/elevator-cmd-norm"] = total - pitch_trim
-        for _ in range(int(round(2.0 / fdm.get_delta_t()))):  # 2 s: through any servo lag
+        for _ in range(round(2.0 / fdm.get_delta_t())):  # 2 s: through any servo lag
             fdm.run()
         ends.append(float(fdm["fcs/elevator-pos-rad"]))
     return SurfaceRange(*ends)

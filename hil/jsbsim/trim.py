@@ -34,7 +34,10 @@ TRIM_FULL = 1
 _NOT_TRIMMABLE = re.compile(r"Sorry,\s+(\w+) doesn't appear to be trimmable")
 _MEANING = {
     "udot": "thrust cannot balance drag with the throttle between idle and full (too fast, or too high for the engine)",
-    "wdot": "lift cannot balance weight at any angle of attack (below the level-flight stall speed at this altitude, or too high)",
+    "wdot": (
+        "lift cannot balance weight at any angle of attack "
+        "(below the level-flight stall speed at this altitude, or too high)"
+    ),
     "qdot": "the elevator and pitch trim cannot balance the pitching moment",
 }
 _ENVELOPE_AXES = ("udot", "wdot")
@@ -63,13 +66,16 @@ class TrimResult:
     throttle_norm: float
     engines: int
     mass_kg: float
-    residual_linear_m_s2: tuple[float, float, float]   # udot, vdot, wdot (body axes)
+    residual_linear_m_s2: tuple[float, float, float]  # udot, vdot, wdot (body axes)
     residual_angular_rad_s2: tuple[float, float, float]  # pdot, qdot, rdot
 
     def airspeed_m_s(self, kind: str) -> float:
         """The trimmed airspeed of ``kind`` (true, indicated = calibrated, equivalent)."""
-        return {"true": self.true_airspeed_m_s, "indicated": self.calibrated_airspeed_m_s,
-                "equivalent": self.equivalent_airspeed_m_s}[kind]
+        return {
+            "true": self.true_airspeed_m_s,
+            "indicated": self.calibrated_airspeed_m_s,
+            "equivalent": self.equivalent_airspeed_m_s,
+        }[kind]
 
 
 def set_condition(fdm: Any, condition: FlightCondition, *, heading_deg: float = 90.0) -> None:
@@ -103,13 +109,16 @@ def trim(
     jsbsim = import_jsbsim()
     engines = fdm.get_propulsion().get_num_engines()
     if engines == 0:
-        raise TrimError(f"JSBSim model {model!r} has no engine: straight and level flight needs thrust, and there is no throttle to linearize")
+        raise TrimError(
+            f"JSBSim model {model!r} has no engine: straight and level flight needs thrust, "
+            "and there is no throttle to linearize"
+        )
     set_condition(fdm, condition)
     start = len(log.records)
     try:
         fdm.do_trim(TRIM_FULL)
     except jsbsim.TrimFailureError as exc:
-        raise _failure(model, condition, log.text()[_offset(log, start):]) from exc
+        raise _failure(model, condition, log.text()[_offset(log, start) :]) from exc
     result = _read(fdm, model, condition, engines)
     _check(result, max_linear_residual_m_s2, max_angular_residual_rad_s2)
     return result
@@ -160,10 +169,19 @@ def _check(result: TrimResult, linear_tol: float, angular_tol: float) -> None:
         ("udot vdot wdot", result.residual_linear_m_s2, linear_tol, "m/s^2"),
         ("pdot qdot rdot", result.residual_angular_rad_s2, angular_tol, "rad/s^2"),
     ):
-        for name, value in zip(names.split(), values):
+        for name, value in zip(names.split(), values, strict=True):
             if not (math.isfinite(value) and abs(value) <= tol):
-                raise TrimError(f"{where}: trim did not converge to tolerance: residual {name} = {value:.3g} {unit}, allowed {tol:g}")
+                raise TrimError(
+                    f"{where}: trim did not converge to tolerance: "
+                    f"residual {name} = {value:.3g} {unit}, allowed {tol:g}"
+                )
     if not 0.0 < result.throttle_norm < 1.0:
-        raise EnvelopeError(f"{where}: outside its level-flight envelope: the trim needs the throttle on its stop ({result.throttle_norm:.3f})")
+        raise EnvelopeError(
+            f"{where}: outside its level-flight envelope: "
+            f"the trim needs the throttle on its stop ({result.throttle_norm:.3f})"
+        )
     if not -1.0 < result.elevator_norm < 1.0:
-        raise EnvelopeError(f"{where}: outside its level-flight envelope: the trim needs the elevator on its stop ({result.elevator_norm:.3f})")
+        raise EnvelopeError(
+            f"{where}: outside its level-flight envelope: "
+            f"the trim needs the elevator on its stop ({result.elevator_norm:.3f})"
+        )

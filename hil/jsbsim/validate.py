@@ -44,7 +44,7 @@ class Experiment:
     """One input history: per-step deviations of [elevator, throttle] from trim."""
 
     name: str
-    commands: np.ndarray           # (steps, 2)
+    commands: np.ndarray  # (steps, 2)
     dt_s: float
 
 
@@ -53,14 +53,16 @@ class Comparison:
     """Linear vs nonlinear responses of one experiment and the error figures."""
 
     experiment: Experiment
-    linear: np.ndarray             # (steps, 4) in RESPONSES order
+    linear: np.ndarray  # (steps, 4) in RESPONSES order
     nonlinear: np.ndarray
     error_pct: dict[str, float]
     peak: dict[str, float]
 
 
-def doublet(dt_s: float, *, amplitude: float = 0.02, doublet_s: float = 1.0, start_s: float = 0.5, horizon_s: float = 10.0) -> Experiment:
-    t = dt_s * np.arange(int(round(horizon_s / dt_s)))
+def doublet(
+    dt_s: float, *, amplitude: float = 0.02, doublet_s: float = 1.0, start_s: float = 0.5, horizon_s: float = 10.0
+) -> Experiment:
+    t = dt_s * np.arange(round(horizon_s / dt_s))
     cmd = np.zeros((len(t), 2))
     cmd[(t >= start_s) & (t < start_s + doublet_s), 0] = amplitude
     cmd[(t >= start_s + doublet_s) & (t < start_s + 2 * doublet_s), 0] = -amplitude
@@ -68,7 +70,7 @@ def doublet(dt_s: float, *, amplitude: float = 0.02, doublet_s: float = 1.0, sta
 
 
 def throttle_step(dt_s: float, *, amplitude: float = 0.05, start_s: float = 0.5, horizon_s: float = 20.0) -> Experiment:
-    t = dt_s * np.arange(int(round(horizon_s / dt_s)))
+    t = dt_s * np.arange(round(horizon_s / dt_s))
     cmd = np.zeros((len(t), 2))
     cmd[t >= start_s, 1] = amplitude
     return Experiment(f"throttle step {amplitude:+g}", cmd, dt_s)
@@ -102,14 +104,16 @@ def augmented(F: np.ndarray, G: np.ndarray, actuators: Sequence[ActuatorFit]) ->
     return a, b
 
 
-def predict(model: LinearModel, actuators: tuple[ActuatorFit, ActuatorFit], experiment: Experiment, kind: str) -> np.ndarray:
+def predict(
+    model: LinearModel, actuators: tuple[ActuatorFit, ActuatorFit], experiment: Experiment, kind: str
+) -> np.ndarray:
     """The linear model's responses (RESPONSES order), zero-order hold at ``dt_s``, delays as whole steps."""
     a, b = augmented(model.F, model.G, actuators)
     na = a.shape[0]
     ad, bd = zoh(a, b, experiment.dt_s)
     cmd = experiment.commands.copy()
     for j, act in enumerate(actuators):
-        shift = int(round(act.delay_s / experiment.dt_s))
+        shift = round(act.delay_s / experiment.dt_s)
         if shift:
             cmd[:, j] = np.concatenate([np.zeros(shift), cmd[:-shift, j]])[: len(cmd)]
     x = np.zeros(na)
@@ -126,7 +130,12 @@ def fly(fdm: Any, experiment: Experiment, kind: str) -> np.ndarray:
     speed_prop = SPEED_PROPERTY_KTS[kind]
 
     def read() -> tuple[float, float, float, float]:
-        return (fdm[speed_prop] * KNOT_M_S, fdm["attitude/theta-rad"], fdm["aero/alpha-rad"], fdm["velocities/q-rad_sec"])
+        return (
+            fdm[speed_prop] * KNOT_M_S,
+            fdm["attitude/theta-rad"],
+            fdm["aero/alpha-rad"],
+            fdm["velocities/q-rad_sec"],
+        )
 
     trim_values = np.array(read())
     elevator0 = fdm["fcs/elevator-cmd-norm"]
@@ -159,8 +168,8 @@ def compare(
     linear = predict(model, actuators, experiment, kind)
     peak = np.max(np.abs(nonlinear), axis=0)
     rms = np.sqrt(np.mean((linear - nonlinear) ** 2, axis=0))
-    error = {name: float(100.0 * r / p) if p > 0.0 else 0.0 for name, r, p in zip(RESPONSES, rms, peak)}
-    return Comparison(experiment, linear, nonlinear, error, dict(zip(RESPONSES, map(float, peak))))
+    error = {name: float(100.0 * r / p) if p > 0.0 else 0.0 for name, r, p in zip(RESPONSES, rms, peak, strict=True)}
+    return Comparison(experiment, linear, nonlinear, error, dict(zip(RESPONSES, map(float, peak), strict=True)))
 
 
 def check(comparisons: list[Comparison], *, model: str, max_error_pct: float = 10.0) -> None:

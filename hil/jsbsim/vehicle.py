@@ -58,7 +58,7 @@ _MILSPEC_DRYDEN = 3
 class CommandedInput:
     """One input as the vehicle sees it: the clipped command, and the position JSBSim was given."""
 
-    __slots__ = ("signal", "command", "position", "clipped_commands")
+    __slots__ = ("clipped_commands", "command", "position", "signal")
 
     def __init__(self, signal: Signal) -> None:
         self.signal = signal
@@ -76,7 +76,7 @@ class CommandedInput:
 
 
 class JSBSimVehicle:
-    """A trimmed JSBSim model stepped like :class:`hil.sim.vehicle.Vehicle`; a context manager (frees the model's root)."""
+    """A trimmed JSBSim model stepped like :class:`hil.sim.vehicle.Vehicle`; a context manager (frees its root)."""
 
     def __init__(
         self,
@@ -116,12 +116,22 @@ class JSBSimVehicle:
         rngs = [np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(2)]
         no_noise = {"noise_std": 0.0, "bias": 0.0, "delay_s": 0.0}
         self._sensors = []
-        for name, initial, rng in (("airspeed", self._speed(self._kind), rngs[0]), ("pitch", self._fdm["attitude/theta-rad"], rngs[1])):
+        for name, initial, rng in (
+            ("airspeed", self._speed(self._kind), rngs[0]),
+            ("pitch", self._fdm["attitude/theta-rad"], rngs[1]),
+        ):
             sensor_settings = settings.sensors[name] if sensor_noise else type(settings.sensors[name])(**no_noise)
             self._sensors.append(Sensor(sensor_settings, dt_s=self.dt_s, initial=initial, rng=rng))
 
-    def _start(self, prepared: Any, condition: FlightCondition, settings: VehicleSettings,
-               physics_rate_hz: float, turbulence: str, seed: int) -> tuple[Any, TrimResult]:
+    def _start(
+        self,
+        prepared: Any,
+        condition: FlightCondition,
+        settings: VehicleSettings,
+        physics_rate_hz: float,
+        turbulence: str,
+        seed: int,
+    ) -> tuple[Any, TrimResult]:
         log = MessageLog()
         fdm = open_fdm(prepared, log)
         fdm.set_dt(1.0 / physics_rate_hz)
@@ -151,7 +161,7 @@ class JSBSimVehicle:
 
     @property
     def time_us(self) -> int:
-        return int(round(self.steps * self._step_us))
+        return round(self.steps * self._step_us)
 
     def set_commands(self, *, elevator: float | None = None, throttle: float | None = None) -> None:
         """Command the elevator (total pitch command) and throttle, engineering units, clipped to the limits."""

@@ -22,12 +22,12 @@ from scipy.optimize import least_squares
 
 pytest.importorskip("jsbsim")
 
-from hil.jsbsim import validate  # noqa: E402
-from hil.jsbsim.actuators import ActuatorFit  # noqa: E402
-from hil.jsbsim.condition import FlightCondition, parse_airspeed, parse_altitude  # noqa: E402
-from hil.jsbsim.errors import ValidationError  # noqa: E402
-from hil.jsbsim.models import MessageLog, open_fdm, prepared_model  # noqa: E402
-from hil.jsbsim.trim import trim  # noqa: E402
+from hil.jsbsim import validate
+from hil.jsbsim.actuators import ActuatorFit
+from hil.jsbsim.condition import FlightCondition, parse_airspeed, parse_altitude
+from hil.jsbsim.errors import ValidationError
+from hil.jsbsim.models import MessageLog, open_fdm, prepared_model
+from hil.jsbsim.trim import trim
 
 CONDITION = FlightCondition(parse_airspeed("100kt"), "indicated", parse_altitude("4000ft"))
 PULSE_NORM, PULSE_S = 0.05, 0.2
@@ -41,7 +41,7 @@ def _fly_pulse(duration_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         trim(fdm, "c172p", CONDITION, log)
         dt = fdm.get_delta_t()
         elevator0 = fdm["fcs/elevator-cmd-norm"]
-        steps = int(round(duration_s / dt))
+        steps = round(duration_s / dt)
         t, q, v = np.empty(steps), np.empty(steps), np.empty(steps)
         for k in range(steps):
             fdm["fcs/elevator-cmd-norm"] = elevator0 + (PULSE_NORM if k * dt < PULSE_S else 0.0)
@@ -79,12 +79,16 @@ def test_short_period_and_phugoid_match_the_nonlinear_model(c172p_linearization)
     t, q, v = _fly_pulse(160.0)
     window = (t > PULSE_S + 0.05) & (t < PULSE_S + 2.5)
     sp_wn, sp_zeta = _fit_damped(t[window], q[window], sp.natural_frequency_rad_s, drift=True)
-    window = (t > 8.0)
+    window = t > 8.0
     ph_wn, ph_zeta = _fit_damped(t[window], v[window], ph.natural_frequency_rad_s, drift=False)
-    print(f"short period: linear {sp.natural_frequency_rad_s:.4f} rad/s zeta {sp.damping_ratio:.4f}; "
-          f"nonlinear fit {sp_wn:.4f} rad/s zeta {sp_zeta:.4f}")
-    print(f"phugoid: linear {ph.natural_frequency_rad_s:.4f} rad/s zeta {ph.damping_ratio:.4f}; "
-          f"nonlinear fit {ph_wn:.4f} rad/s zeta {ph_zeta:.4f}")
+    print(
+        f"short period: linear {sp.natural_frequency_rad_s:.4f} rad/s zeta {sp.damping_ratio:.4f}; "
+        f"nonlinear fit {sp_wn:.4f} rad/s zeta {sp_zeta:.4f}"
+    )
+    print(
+        f"phugoid: linear {ph.natural_frequency_rad_s:.4f} rad/s zeta {ph.damping_ratio:.4f}; "
+        f"nonlinear fit {ph_wn:.4f} rad/s zeta {ph_zeta:.4f}"
+    )
     assert sp.natural_frequency_rad_s == pytest.approx(sp_wn, rel=0.05)
     assert sp.damping_ratio == pytest.approx(sp_zeta, abs=0.03)
     assert ph.natural_frequency_rad_s == pytest.approx(ph_wn, rel=0.05)

@@ -22,10 +22,10 @@ import pytest
 
 pytest.importorskip("jsbsim")
 
-from hil.jsbsim.errors import ModelNotFoundError, SocketDirectiveError  # noqa: E402
-from hil.jsbsim.models import MessageLog, find_directives, find_model, open_fdm, prepared_model  # noqa: E402
+from hil.jsbsim.errors import ModelNotFoundError, SocketDirectiveError
+from hil.jsbsim.models import MessageLog, find_directives, find_model, open_fdm, prepared_model
 
-from .conftest import socket_inodes  # noqa: E402
+from .conftest import socket_inodes
 
 PORTS_737 = (5137, 5139)
 
@@ -69,9 +69,8 @@ def test_the_private_root_is_removed_afterwards():
 
 
 def test_refusing_directives_names_them():
-    with pytest.raises(SocketDirectiveError) as info:
-        with prepared_model("737", strip_directives=False):
-            pass
+    with pytest.raises(SocketDirectiveError) as info, prepared_model("737", strip_directives=False):
+        pass
     message = str(info.value)
     assert "'737'" in message and 'port="5137"' in message and 'port="5139"' in message and "refused" in message
 
@@ -96,7 +95,9 @@ def test_control_the_unstripped_737_does_open_sockets_in_a_private_namespace():
         """
     )
     try:
-        result = subprocess.run(["unshare", "-rn", sys.executable, "-c", probe], capture_output=True, text=True, timeout=120)
+        result = subprocess.run(
+            ["unshare", "-rn", sys.executable, "-c", probe], capture_output=True, text=True, timeout=120
+        )
     except (OSError, subprocess.TimeoutExpired) as exc:
         pytest.skip(f"cannot run in a private network namespace: {exc}")
     if result.returncode != 0 and "unshare" in result.stderr:
@@ -112,10 +113,13 @@ def test_missing_model_name_is_refused_with_close_names():
     assert "no JSBSim model named 'c172'" in message and "c172p" in message and "did you mean" in message
 
 
-@pytest.mark.parametrize("given, expected", [
-    ("", "no JSBSim model named"),
-    ("/nonexistent/folder/x1", "does not exist"),
-])
+@pytest.mark.parametrize(
+    "given, expected",
+    [
+        ("", "no JSBSim model named"),
+        ("/nonexistent/folder/x1", "does not exist"),
+    ],
+)
 def test_empty_or_missing_path_is_refused(given, expected):
     with pytest.raises(ModelNotFoundError, match=expected):
         find_model(given)

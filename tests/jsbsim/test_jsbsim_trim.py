@@ -8,10 +8,10 @@ import pytest
 
 pytest.importorskip("jsbsim")
 
-from hil.jsbsim.condition import KNOT_M_S, FlightCondition, parse_airspeed, parse_altitude  # noqa: E402
-from hil.jsbsim.errors import ConditionError, EnvelopeError, TrimError  # noqa: E402
-from hil.jsbsim.models import MessageLog, find_model, open_fdm, prepared_model  # noqa: E402
-from hil.jsbsim.trim import trim  # noqa: E402
+from hil.jsbsim.condition import KNOT_M_S, FlightCondition, parse_airspeed, parse_altitude
+from hil.jsbsim.errors import ConditionError, EnvelopeError, TrimError
+from hil.jsbsim.models import MessageLog, find_model, open_fdm, prepared_model
+from hil.jsbsim.trim import trim
 
 
 def _trim(model: str, speed: str, altitude: str, kind: str = "indicated"):
@@ -21,11 +21,14 @@ def _trim(model: str, speed: str, altitude: str, kind: str = "indicated"):
         return trim(open_fdm(prepared, log), prepared.source.name, condition, log)
 
 
-@pytest.mark.parametrize("kind, attribute", [
-    ("indicated", "calibrated_airspeed_m_s"),
-    ("true", "true_airspeed_m_s"),
-    ("equivalent", "equivalent_airspeed_m_s"),
-])
+@pytest.mark.parametrize(
+    "kind, attribute",
+    [
+        ("indicated", "calibrated_airspeed_m_s"),
+        ("true", "true_airspeed_m_s"),
+        ("equivalent", "equivalent_airspeed_m_s"),
+    ],
+)
 def test_c172p_trims_at_the_asked_airspeed_of_each_kind(kind, attribute):
     result = _trim("c172p", "100kt", "4000ft", kind)
     assert getattr(result, attribute) == pytest.approx(100 * KNOT_M_S, rel=1e-6)
@@ -42,11 +45,14 @@ def test_indicated_true_and_equivalent_differ_as_the_atmosphere_says():
     assert result.calibrated_airspeed_m_s == pytest.approx(result.equivalent_airspeed_m_s, rel=2e-3)
 
 
-@pytest.mark.parametrize("speed, altitude, axis, meaning", [
-    ("45kt", "4000ft", "wdot", "below the level-flight stall speed"),
-    ("160kt", "4000ft", "udot", "thrust cannot balance drag"),
-    ("100kt", "25000ft", "udot", "too high for the engine"),
-])
+@pytest.mark.parametrize(
+    "speed, altitude, axis, meaning",
+    [
+        ("45kt", "4000ft", "wdot", "below the level-flight stall speed"),
+        ("160kt", "4000ft", "udot", "thrust cannot balance drag"),
+        ("100kt", "25000ft", "udot", "too high for the engine"),
+    ],
+)
 def test_outside_the_envelope_is_refused_with_the_axis_and_its_meaning(speed, altitude, axis, meaning):
     with pytest.raises(EnvelopeError) as info:
         _trim("c172p", speed, altitude)
@@ -67,7 +73,9 @@ def test_a_user_model_whose_elevator_cannot_balance_the_pitching_moment_does_not
     folder.mkdir()
     text = source.xml.read_text(encoding="utf-8")
     assert text.count("<value>-1.1220</value>") == 1
-    (folder / "c172p_weak_elevator.xml").write_text(text.replace("<value>-1.1220</value>", "<value>-0.0011</value>"), encoding="utf-8")
+    (folder / "c172p_weak_elevator.xml").write_text(
+        text.replace("<value>-1.1220</value>", "<value>-0.0011</value>"), encoding="utf-8"
+    )
     with pytest.raises(TrimError) as info:
         _trim(str(folder), "100kt", "4000ft")
     assert not isinstance(info.value, EnvelopeError)
@@ -75,11 +83,14 @@ def test_a_user_model_whose_elevator_cannot_balance_the_pitching_moment_does_not
     assert "'c172p_weak_elevator'" in message and "trim did not converge" in message and "qdot" in message
 
 
-@pytest.mark.parametrize("text, message", [
-    ("100", "write a number with a unit"),
-    ("100 furlongs", "write a number with a unit"),
-    ("fast kt", "cannot read 'fast kt'"),
-])
+@pytest.mark.parametrize(
+    "text, message",
+    [
+        ("100", "write a number with a unit"),
+        ("100 furlongs", "write a number with a unit"),
+        ("fast kt", "cannot read 'fast kt'"),
+    ],
+)
 def test_unreadable_airspeed_is_refused(text, message):
     with pytest.raises(ConditionError, match=message):
         parse_airspeed(text)
@@ -88,7 +99,9 @@ def test_unreadable_airspeed_is_refused(text, message):
 def test_out_of_range_condition_and_unknown_kind_are_refused():
     with pytest.raises(ConditionError, match=r"altitude -10.0 m is outside \[0, 30000\] m"):
         FlightCondition(50.0, "indicated", -10.0)
-    with pytest.raises(ConditionError, match=r"airspeed kind 'calibrated' is not one of \['true', 'indicated', 'equivalent'\]"):
+    with pytest.raises(
+        ConditionError, match=r"airspeed kind 'calibrated' is not one of \['true', 'indicated', 'equivalent'\]"
+    ):
         FlightCondition(50.0, "calibrated", 1000.0)
 
 

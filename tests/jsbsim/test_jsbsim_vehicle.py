@@ -8,12 +8,12 @@ import pytest
 
 pytest.importorskip("jsbsim")
 
-from design.aircraft_file import builtin_aircraft_path, read_aircraft_file  # noqa: E402
-from hil.jsbsim.condition import KNOT_M_S, FlightCondition  # noqa: E402
-from hil.jsbsim.errors import JSBSimError  # noqa: E402
-from hil.jsbsim.vehicle import JSBSimVehicle  # noqa: E402
-from hil.sim.settings import vehicle_settings  # noqa: E402
-from hil.sim.vehicle import VehicleState  # noqa: E402
+from design.aircraft_file import builtin_aircraft_path, read_aircraft_file
+from hil.jsbsim.condition import KNOT_M_S, FlightCondition
+from hil.jsbsim.errors import JSBSimError
+from hil.jsbsim.vehicle import JSBSimVehicle
+from hil.sim.settings import vehicle_settings
+from hil.sim.vehicle import VehicleState
 
 CONDITION = FlightCondition(100 * KNOT_M_S, "indicated", 1219.2)
 
