@@ -215,8 +215,19 @@ def _actuators(lin: Linearization) -> str:
 def _simulator(lin: Linearization) -> str:
     elevator_tau = lin.elevator.lag_only_time_constant_s if lin.elevator.has_dynamics else lin.dt_s
     throttle_tau = lin.engine.lag_only_time_constant_s if lin.engine.has_dynamics else lin.dt_s
+    c = lin.trim.condition
+    flown = {
+        "model": lin.source.name if lin.source.shipped else str(lin.source.folder),
+        "airspeed_m_s": c.airspeed_m_s,
+        "airspeed_kind": c.airspeed_kind,
+        "altitude_m": c.altitude_m,
+    }
     return (
-        _table("[simulator]", {"altitude_m": lin.trim.condition.altitude_m, "course_deg": 90.0})
+        "# The vehicle that flies this file: the JSBSim model itself, trimmed at the same condition\n"
+        '# (hil/sim/flight_model.py; fdm = "linear" flies [model] instead).\n'
+        + _table("[simulator]", {"fdm": "jsbsim", "altitude_m": c.altitude_m, "course_deg": 90.0})
+        + "\n"
+        + _table("[simulator.jsbsim]", flown)
         + "\n# Lag-only fits of [actuators.*] (one JSBSim step where the model's response is direct)\n"
         + _table(
             "[simulator.actuators]",

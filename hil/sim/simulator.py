@@ -44,13 +44,13 @@ from hil.mavlink.frames import REJECT_KINDS, Encoder, FrameParser
 from hil.mavlink.signing import FrameSigner, SignatureChecker
 from hil.sim.config import SimConfig
 from hil.sim.errors import SimError
+from hil.sim.flight_model import make_vehicle
 from hil.sim.inputs import LOCKSTEP_FLAG, ControlInputs
 from hil.sim.pacing import SendLead, SendTiming
 from hil.sim.port import UdpPort
 from hil.sim.services import COMPONENT_ID, SYSTEM_ID, Services, parameters
 from hil.sim.settings import vehicle_settings
 from hil.sim.telemetry import Schedule, TelemetryBuilder
-from hil.sim.vehicle import Vehicle
 
 #: Real time: a lag behind the wall clock longer than this is not caught up.
 MAX_CATCH_UP_S = 0.25
@@ -94,15 +94,8 @@ class Simulator:
         self._clock = clock
         self.aircraft = aircraft = _load_aircraft(config)
         self.settings = vehicle_settings(aircraft)
-        self.vehicle = Vehicle(
-            aircraft,
-            self.settings,
-            physics_rate_hz=config.physics_rate_hz,
-            turbulence=config.turbulence,
-            sensor_noise=config.sensor_noise,
-            actuator_lags=config.actuator_lags,
-            seed=config.seed,
-            chunk_steps=min(config.steps_per_frame, MAX_CHUNK_STEPS),
+        self.vehicle = make_vehicle(
+            aircraft, self.settings, config, chunk_steps=min(config.steps_per_frame, MAX_CHUNK_STEPS)
         )
         self._step_us = 1e6 / config.physics_rate_hz
         self.rejected: Counter[str] = Counter({kind: 0 for kind in REJECT_KINDS})

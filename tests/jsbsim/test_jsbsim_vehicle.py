@@ -10,8 +10,8 @@ pytest.importorskip("jsbsim")
 
 from design.aircraft_file import builtin_aircraft_path, read_aircraft_file
 from hil.jsbsim.condition import KNOT_M_S, FlightCondition
-from hil.jsbsim.errors import JSBSimError
-from hil.jsbsim.vehicle import JSBSimVehicle
+from hil.sim.errors import SimError
+from hil.sim.jsbsim_vehicle import JSBSimVehicle
 from hil.sim.settings import vehicle_settings
 from hil.sim.vehicle import VehicleState
 
@@ -53,9 +53,9 @@ def test_commands_are_clipped_and_counted_and_must_be_finite():
     with _vehicle() as vehicle:
         vehicle.set_commands(throttle=1.5)
         assert vehicle.throttle.command == 1.0 and vehicle.throttle.clipped_commands == 1
-        with pytest.raises(JSBSimError, match="elevator command must be finite"):
+        with pytest.raises(SimError, match="elevator command must be finite"):
             vehicle.set_commands(elevator=math.nan)
-        with pytest.raises(NotImplementedError, match="impulse disturbance"):
+        with pytest.raises(SimError, match="impulse disturbance is not mapped"):
             vehicle.apply_impulse([0.1, 0.0])
 
 
@@ -72,5 +72,5 @@ def test_turbulence_is_jsbsims_and_seeded():
     assert first == again
     assert first != other
     assert abs(first[0] - calm[0]) > 0.01
-    with pytest.raises(JSBSimError, match="turbulence: got 'stormy'"):
+    with pytest.raises(SimError, match="turbulence: got 'stormy'"):
         _vehicle(turbulence="stormy")

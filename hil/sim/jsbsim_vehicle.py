@@ -30,7 +30,8 @@ at 20 ft with probability of exceedance 1e-2 (JSBSim severity index 3),
 low-altitude intensities).
 
 Not done: the paper's impulse disturbance on JSBSim (:meth:`apply_impulse`
-raises ``NotImplementedError``).
+refuses it with a :class:`~hil.sim.errors.SimError`, which the simulator
+reports to the sender as for any refused impulse).
 """
 
 from __future__ import annotations
@@ -43,9 +44,9 @@ import numpy as np
 
 from design.aircraft_file import Aircraft, Signal
 from hil.jsbsim.condition import FOOT_M, KNOT_M_S, SPEED_PROPERTY_KTS, FlightCondition
-from hil.jsbsim.errors import JSBSimError
 from hil.jsbsim.models import MessageLog, open_fdm, prepared_model
 from hil.jsbsim.trim import TrimResult, trim
+from hil.sim.errors import SimError
 from hil.sim.sensors import Sensor
 from hil.sim.settings import TURBULENCE_LEVELS, VehicleSettings
 from hil.sim.vehicle import VehicleState
@@ -76,7 +77,7 @@ class CommandedInput:
 
 
 class JSBSimVehicle:
-    """A trimmed JSBSim model stepped like :class:`hil.sim.vehicle.Vehicle`; a context manager (frees its root)."""
+    """A trimmed JSBSim model stepped like :class:`hil.sim.vehicle.Vehicle`."""
 
     def __init__(
         self,
@@ -91,7 +92,7 @@ class JSBSimVehicle:
         seed: int = 0,
     ) -> None:
         if turbulence not in TURBULENCE_LEVELS:
-            raise JSBSimError(f"turbulence: got {turbulence!r}, allowed {list(TURBULENCE_LEVELS)}")
+            raise SimError(f"turbulence: got {turbulence!r}, allowed {list(TURBULENCE_LEVELS)}")
         self.aircraft = aircraft
         self.dt_s = 1.0 / physics_rate_hz
         self._step_us = 1e6 / physics_rate_hz
@@ -99,13 +100,8 @@ class JSBSimVehicle:
         self.throttle = CommandedInput(aircraft.input("throttle"))
         self._airspeed_signal = aircraft.output("airspeed")
         self._kind = condition.airspeed_kind
-        self._root = prepared_model(model)
-        prepared = self._root.__enter__()
-        try:
+        with prepared_model(model) as prepared:  # JSBSim has read every file once loaded and trimmed
             self._fdm, self.trim_result = self._start(prepared, condition, settings, physics_rate_hz, turbulence, seed)
-        except BaseException:
-            self.close()
-            raise
         self._engines = self.trim_result.engines
         self.elevator.set_command(self.trim_result.elevator_norm)
         self.throttle.set_command(self.trim_result.throttle_norm)
@@ -147,11 +143,8 @@ class JSBSimVehicle:
         return fdm, result
 
     def close(self) -> None:
-        """Release the model and remove its private root."""
+        """Release the model (its private root was removed once it was loaded)."""
         self._fdm = None
-        root, self._root = self._root, None
-        if root is not None:
-            root.__exit__(None, None, None)
 
     def __enter__(self) -> JSBSimVehicle:
         return self
@@ -169,11 +162,14 @@ class JSBSimVehicle:
             if value is None:
                 continue
             if not math.isfinite(value):
-                raise JSBSimError(f"{channel.signal.name} command must be finite, got {value!r}")
+                raise SimError(f"{channel.signal.name} command must be finite, got {value!r}")
             channel.set_command(value)
 
     def apply_impulse(self, e0: Sequence[float]) -> None:
-        raise NotImplementedError("the paper's impulse disturbance is not mapped onto a JSBSim model yet")
+        """Refused: the paper's impulse disturbance is not mapped onto a JSBSim model (yet)."""
+        raise SimError(
+            f"impulse e0 {list(e0)!r} refused: the paper's impulse disturbance is not mapped onto the JSBSim model"
+        )
 
     def step(self, count: int = 1) -> None:
         """Advance ``count`` JSBSim steps with the commands held."""
@@ -187,7 +183,7 @@ class JSBSimVehicle:
         before = self._speed_prev
         for k in range(count):
             if not fdm.run():
-                raise JSBSimError(f"JSBSim stopped at step {self.steps + k}")
+                raise SimError(f"JSBSim stopped at step {self.steps + k}")
             airspeed[k] = fdm[speed_prop] * KNOT_M_S
             pitch[k] = fdm["attitude/theta-rad"]
             if k == count - 2:
