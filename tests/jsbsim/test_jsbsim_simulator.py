@@ -13,11 +13,11 @@ from pymavlink import mavutil
 
 pytest.importorskip("jsbsim")
 
-from design.aircraft_file import builtin_aircraft_path, parse_aircraft, read_aircraft_file  # noqa: E402
-from hil.sim import SimConfig, run_simulator_thread  # noqa: E402
-from hil.sim.errors import SimError  # noqa: E402
-from hil.sim.flight_model import flight_model  # noqa: E402
-from hil.sim.jsbsim_vehicle import JSBSimVehicle  # noqa: E402
+from design.aircraft_file import builtin_aircraft_path, parse_aircraft, read_aircraft_file
+from hil.sim import SimConfig, run_simulator_thread
+from hil.sim.errors import SimError
+from hil.sim.flight_model import flight_model
+from hil.sim.jsbsim_vehicle import JSBSimVehicle
 
 mavlink = mavutil.mavlink
 LEAVE_ALONE = 65535
@@ -83,4 +83,4 @@ def test_the_flight_model_table_is_checked():
     with pytest.raises(SimError, match=r"simulator.jsbsim: altitude -5.0 m is outside"):
         flight_model(parse_aircraft(text.replace("altitude_m = 1219.2\n", "altitude_m = -5.0\n", 2)))
     with pytest.raises(SimError, match=r"needs a table with exactly the keys"):
-        flight_model(parse_aircraft(text.replace('airspeed_kind = "indicated"\naltitude_m', 'altitude_m')))
+        flight_model(parse_aircraft(text.replace('airspeed_kind = "indicated"\naltitude_m', "altitude_m")))
