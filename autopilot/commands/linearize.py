@@ -63,7 +63,7 @@ def run(args: argparse.Namespace) -> int:
     from hil.jsbsim.errors import JSBSimError
     from hil.jsbsim.pipeline import linearize_model
 
-    start = time.perf_counter()
+    start, cpu_start = time.perf_counter(), time.process_time()
     condition = FlightCondition(parse_airspeed(args.airspeed), args.kind, parse_altitude(args.altitude))
     if args.out is not None and args.out.exists() and not args.force:
         raise JSBSimError(f"{args.out} exists; use --force to replace it")
@@ -72,8 +72,8 @@ def run(args: argparse.Namespace) -> int:
     text, choice = make_aircraft_file(
         lin, name=args.name or _safe_name(lin.source.name), command=command, rate_hz=args.rate_hz
     )
-    total_s = time.perf_counter() - start
-    sys.stdout.write(format_report(lin, choice, total_s))
+    total_s, cpu_s = time.perf_counter() - start, time.process_time() - cpu_start
+    sys.stdout.write(format_report(lin, choice, total_s, cpu_s))
     if args.out is not None:
         args.out.write_text(text, encoding="utf-8")
         sys.stdout.write(f"aircraft file written to {args.out}\n")
@@ -106,7 +106,7 @@ def _safe_name(name: str) -> str:
     return "".join(c if c.isalnum() or c in "-_." else "_" for c in name)
 
 
-def format_report(lin: Any, choice: Any, total_s: float) -> str:
+def format_report(lin: Any, choice: Any, total_s: float, cpu_s: float) -> str:
     """The readable report: trim, residuals, modes, actuators, validation, timing, design choice."""
     t = lin.trim
     lines = [f"JSBSim {lin.jsbsim_version} model {lin.source.name!r} ({lin.source.xml})"]
@@ -148,5 +148,5 @@ def format_report(lin: Any, choice: Any, total_s: float) -> str:
         f"loop with actuators spectral radius {choice.loop_radius_with_actuators:.6f}"
     )
     stages = ", ".join(f"{k} {v:.2f} s" for k, v in lin.seconds.items())
-    add(f"Time: {total_s:.2f} s in all ({stages})")
+    add(f"Time: {total_s:.2f} s in all, {cpu_s:.2f} s of CPU ({stages}, wall clock)")
     return "\n".join(lines) + "\n"

@@ -5,7 +5,15 @@ differences about the trimmed state), called from Python. It is JSBSim's
 own and its derivatives are taken with the propulsion held in steady state,
 so its throttle column is the steady-state thrust effect; that is checked
 against the measured engine gain (:mod:`hil.jsbsim.actuators`) and the
-validation. Its full state is ``[Vt, Alpha, Theta, Q, Rpm_i..., Beta, Phi,
+validation. Why JSBSim's and not our own differences: it is the model's own
+linearization, with the engine brought to steady state after each
+perturbation (``FGPropulsion::GetSteadyState``, not reachable from Python).
+Its cost is the price: it differentiates all 13 states (17 on a propeller
+aircraft counting RPM) by a 4-point stencil, re-initialising the model for
+every entry, about 2.8 s of CPU for c172p and 1 s for the 737 (2026-12-17,
+jsbsim 1.3.3), most of ``autopilot linearize``'s time. Central differences of
+only the 6 columns needed here would cost tens of milliseconds, but would
+hold the engine RPM where ``FGLinearization`` settles it. Its full state is ``[Vt, Alpha, Theta, Q, Rpm_i..., Beta, Phi,
 P, Psi, R, Latitude, Longitude, Alt]`` and its inputs ``[ThtlCmd, DaCmd, DeCmd,
 DrCmd]``; the longitudinal reduction keeps the rows and columns of
 ``Vt, Alpha, Q, Theta`` and the inputs ``DeCmd, ThtlCmd``. Dropped: the engine
