@@ -95,6 +95,12 @@ def fit_first_order(
     return "first_order", float(full.x[1]), float(full.x[2]), float(lag_only.x[1]), float(full.x[0]), rms
 
 
+def freeze_airframe(fdm: Any) -> None:
+    """Set JSBSim's rate and position integrators to none: airspeed and attitude stay put, engines and FCS run."""
+    for prop in _INTEGRATORS:
+        fdm[prop] = _INTEGRATOR_NONE
+
+
 def _engines(fdm: Any) -> int:
     return int(fdm.get_propulsion().get_num_engines())
 
@@ -106,8 +112,7 @@ def total_thrust_n(fdm: Any) -> float:
 
 def measure_engine(fdm: Any, *, throttle_step_norm: float = 0.02, duration_s: float = 8.0) -> ActuatorFit:
     """The engine's thrust response to a throttle step, airframe frozen at trim (``fdm`` is used up)."""
-    for prop in _INTEGRATORS:
-        fdm[prop] = _INTEGRATOR_NONE
+    freeze_airframe(fdm)
     n = _engines(fdm)
     start = fdm["fcs/throttle-cmd-norm[0]"]
     step = throttle_step_norm if start + throttle_step_norm <= 1.0 else -throttle_step_norm
@@ -142,8 +147,7 @@ def elevator_position_property(fdm: Any) -> str:
 
 def measure_elevator(fdm: Any, *, elevator_step_norm: float = 0.05, duration_s: float = 1.0) -> ActuatorFit:
     """The elevator surface's response to a command step from trim, airframe frozen (``fdm`` is used up)."""
-    for prop in _INTEGRATORS:
-        fdm[prop] = _INTEGRATOR_NONE
+    freeze_airframe(fdm)
     prop = elevator_position_property(fdm)
     before = fdm[prop]
     fdm["fcs/elevator-cmd-norm"] = fdm["fcs/elevator-cmd-norm"] + elevator_step_norm

@@ -47,8 +47,7 @@ class Linearization:
 
 def _surface_range(fdm: Any, pitch_trim: float) -> SurfaceRange:
     """Surface position (rad) with the total pitch command at -1 and +1, airframe frozen."""
-    for prop in actuators._INTEGRATORS:
-        fdm[prop] = actuators._INTEGRATOR_NONE
+    actuators.freeze_airframe(fdm)
     ends = []
     for total in (-1.0, 1.0):
         fdm["fcs/elevator-cmd-norm"] = total - pitch_trim
