@@ -94,7 +94,7 @@ def linearize_model(
         engine = actuators.measure_engine(trimmed())
         surface = _surface_range(trimmed(), trim_result.pitch_trim_norm)
         seconds["actuators"] = _lap(seconds, clock)
-        comparisons = _validate(linear, (elevator, engine), dt_s, condition.airspeed_kind, trimmed)
+        comparisons = _validate(linear, (elevator, engine), trim_result, dt_s, trimmed)
         seconds["validate"] = _lap(seconds, clock)
         if validate_model:
             validate.check(list(comparisons), model=name, max_error_pct=max_error_pct)
@@ -116,11 +116,19 @@ def linearize_model(
 def _validate(
     linear: LinearModel,
     acts: tuple[actuators.ActuatorFit, actuators.ActuatorFit],
+    trim_result: TrimResult,
     dt_s: float,
-    kind: str,
     trimmed: Callable[[], Any],
+    *,
+    throttle_step_norm: float = 0.05,
 ) -> tuple[validate.Comparison, ...]:
-    experiments = (validate.doublet(dt_s), validate.throttle_step(dt_s))
+    """The doublet and the throttle step, the step toward the throttle's larger headroom (it must not saturate)."""
+    up = trim_result.throttle_norm + throttle_step_norm <= 1.0
+    experiments = (
+        validate.doublet(dt_s),
+        validate.throttle_step(dt_s, amplitude=throttle_step_norm if up else -throttle_step_norm),
+    )
+    kind = trim_result.condition.airspeed_kind
     return tuple(validate.compare(linear, acts, e, kind, trimmed) for e in experiments)
 
 
