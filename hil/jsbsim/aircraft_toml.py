@@ -11,12 +11,14 @@ What comes from where:
 * ``[[outputs]]``: airspeed of the stated kind (m/s; ``per_model_unit`` is
   ``Vt0 * d kind / d Vt``), pitch (rad). The plausibility envelope is this
   project's rule: airspeed ``[0.75, 1.3] x trim``, pitch ``trim +- 0.35 rad``.
-* ``[actuators.*]``: the measured actuator descriptions and wire ranges, a
-  separate table for the actuator work of issue 19 (key names to be aligned
-  at merge); ``[simulator.actuators]`` carries the lag-only fits the linear
+* ``[actuators.*]``: the measured actuator descriptions and wire ranges, for
+  the actuator work of issue 19, written as a *commented* TOML block (the
+  aircraft file's reader refuses unknown tables; key names to be aligned at
+  merge); ``[simulator.actuators]`` carries the lag-only fits the linear
   simulator reads today.
+* ``[simulator] fdm = "jsbsim"`` and ``[simulator.jsbsim]``: the vehicle that flies the file.
 * ``[jsbsim]``: model, version, condition, airspeed kind, trim residuals,
-  modes and validation figures: the provenance.
+  modes and validation figures: the provenance, commented TOML too.
 * ``[[design.channels]]``: the starter choices passed in.
 """
 
@@ -166,8 +168,10 @@ def _outputs(lin: Linearization, kind: str) -> str:
         "trim": speed,
         "min": lo * speed,
         "max": hi * speed,
-        "kind": kind,
-        "sign": f"{kind} airspeed; per_model_unit = Vt0 d({kind})/d(true) at the trim altitude",
+        "sign": (
+            f"{kind} airspeed (indicated = JSBSim's calibrated); per_model_unit = Vt0 d({kind})/d(true) "
+            "at the trim altitude"
+        ),
     }
     pitch = {
         "name": "pitch",
@@ -204,12 +208,30 @@ def _actuators(lin: Linearization) -> str:
     engine["thrust_per_throttle_n"] = lin.engine.gain
     return (
         "# Actuator dynamics measured on the nonlinear model (first-order lag + transport delay),\n"
-        "# and the wire range each command maps to (HIL_ACTUATOR_CONTROLS). Separate from [[inputs]]\n"
-        "# on purpose: the actuator description of the aircraft file is being designed (issue 19).\n"
-        + _table("[actuators.elevator]", _actuator_items(lin.elevator, (-1.0, 1.0)))
-        + "\n"
-        + _table("[actuators.throttle]", engine)
+        "# and the wire range each command maps to (HIL_ACTUATOR_CONTROLS). Written as commented\n"
+        "# TOML: the aircraft file's own actuator description is being designed (issue 19) and the\n"
+        "# file's reader refuses tables it does not know; remove the leading '# ' once it has them.\n"
+        + commented(_table("[actuators.elevator]", _actuator_items(lin.elevator, (-1.0, 1.0))))
+        + "#\n"
+        + commented(_table("[actuators.throttle]", engine))
     )
+
+
+def commented(text: str) -> str:
+    """``text`` with every line behind ``# `` (a commented TOML block, read back by :func:`uncommented`)."""
+    return "".join(f"# {line}\n" if line else "#\n" for line in text.splitlines())
+
+
+def uncommented(text: str, first_header: str) -> str:
+    """The commented TOML block of ``text`` from the line ``# <first_header>`` to the next line not commented."""
+    lines = text.splitlines()
+    start = lines.index(f"# {first_header}")
+    block = []
+    for line in lines[start:]:
+        if not line.startswith("#"):
+            break
+        block.append(line[2:])
+    return "\n".join(block) + "\n"
 
 
 def _simulator(lin: Linearization) -> str:
@@ -273,7 +295,10 @@ def _provenance(lin: Linearization) -> str:
         text += "\n" + _table(
             "[[jsbsim.validation]]", {"experiment": c_.experiment.name, "rms_error_pct_of_peak": c_.error_pct}
         )
-    return text
+    return (
+        "# Provenance: how this file was made (commented TOML: the file's reader has no table for it).\n"
+        + commented(text)
+    )
 
 
 def make_aircraft_file(

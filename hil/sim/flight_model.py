@@ -20,21 +20,19 @@ the model's FCS and engine; impulse filters) do not apply to it.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any
+
+import msgspec
 
 from design.aircraft_file import Aircraft
-from hil.jsbsim.condition import AIRSPEED_KINDS, FlightCondition
+from design.files import decode, known_keys
+from hil.jsbsim.condition import FlightCondition
 from hil.jsbsim.errors import ConditionError
 from hil.sim.config import SimConfig
-from hil.sim.errors import SimError
+from hil.sim.errors import SimFileError
 from hil.sim.jsbsim_vehicle import JSBSimVehicle
-from hil.sim.settings import VehicleSettings
+from hil.sim.settings import JSBSimTable, SimulatorTable, VehicleSettings
 from hil.sim.vehicle import Vehicle
-
-FDMS = ("linear", "jsbsim")
-_JSBSIM_KEYS = {"model", "airspeed_m_s", "airspeed_kind", "altitude_m"}
 
 
 @dataclass(frozen=True)
@@ -47,35 +45,27 @@ class FlightModel:
 
 
 def flight_model(aircraft: Aircraft) -> FlightModel:
-    """Read ``[simulator] fdm`` and ``[simulator.jsbsim]``; every broken rule a :class:`SimError`."""
-    table = aircraft.simulator
-    where = f"{aircraft.source}: simulator"
-    fdm = table.get("fdm", "linear")
-    if fdm not in FDMS:
-        raise SimError(f"{where}.fdm: got {fdm!r}, allowed {list(FDMS)}")
-    if fdm == "linear":
+    """Read ``[simulator] fdm`` and ``[simulator.jsbsim]`` (decoded by :class:`hil.sim.settings.SimulatorTable`)."""
+    source = aircraft.source
+    table = decode(aircraft.simulator, SimulatorTable, source=source, at="simulator", error=SimFileError)
+    if table.fdm == "linear":
         return FlightModel("linear")
-    sub = table.get("jsbsim")
-    if not isinstance(sub, Mapping) or set(sub) != _JSBSIM_KEYS:
-        raise SimError(
-            f"{where}.jsbsim: fdm = 'jsbsim' needs a table with exactly the keys {sorted(_JSBSIM_KEYS)}, got {sub!r}"
+    sub = table.jsbsim
+    if sub is None:
+        raise SimFileError(
+            source,
+            "simulator.jsbsim",
+            None,
+            f"a table with the keys {known_keys(JSBSimTable)}",
+            problem="missing (fdm = 'jsbsim' needs it)",
         )
-    model = sub["model"]
-    if not isinstance(model, str) or not model:
-        raise SimError(f"{where}.jsbsim.model: expected a model name or path, got {model!r}")
-    if sub["airspeed_kind"] not in AIRSPEED_KINDS:
-        raise SimError(f"{where}.jsbsim.airspeed_kind: got {sub['airspeed_kind']!r}, allowed {list(AIRSPEED_KINDS)}")
     try:
-        condition = FlightCondition(_number(sub["airspeed_m_s"]), sub["airspeed_kind"], _number(sub["altitude_m"]))
+        condition = FlightCondition(sub.airspeed_m_s, sub.airspeed_kind, sub.altitude_m)
     except ConditionError as exc:
-        raise SimError(f"{where}.jsbsim: {exc}") from exc
-    return FlightModel("jsbsim", model, condition)
-
-
-def _number(value: Any) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        return float("nan")  # refused by FlightCondition with the value in the message
-    return float(value)
+        raise SimFileError(
+            source, "simulator.jsbsim", msgspec.structs.asdict(sub), "a condition JSBSim can trim at", problem=str(exc)
+        ) from exc
+    return FlightModel("jsbsim", sub.model, condition)
 
 
 def make_vehicle(

@@ -7,6 +7,7 @@ switches) is :class:`hil.sim.config.SimConfig`. Layout, with the defaults used
 when a key is absent::
 
     [simulator]
+    fdm = "linear"                     # or "jsbsim" with [simulator.jsbsim] (hil/sim/flight_model.py)
     latitude_deg = 0.0                 # start point and course (straight, level)
     longitude_deg = 0.0
     altitude_m = 1000.0                # above mean sea level; also "home" altitude
@@ -43,18 +44,18 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import Literal
 
 import msgspec
 import numpy as np
 
 from design import polynomials
 from design.aircraft_file import Aircraft, PolynomialTable, polynomial
-from design.files import Finite, NonNegative, Positive, Table, decode, number
+from design.files import Finite, NonEmpty, NonNegative, Positive, Table, decode, number
 from hil.sim.errors import SimFileError
 
 #: Turbulence levels understood by ``SimConfig.turbulence``, mildest first.
 TURBULENCE_LEVELS = ("off", "light", "moderate", "severe")
-
 
 
 class ActuatorsTable(Table):
@@ -95,8 +96,20 @@ class ImpulseTable(Table):
     psi: PolynomialTable
 
 
+class JSBSimTable(Table):
+    """``[simulator.jsbsim]``: the JSBSim model and the trim condition it starts from (``fdm = "jsbsim"``)."""
+
+    model: NonEmpty
+    airspeed_m_s: Positive
+    airspeed_kind: Literal["true", "indicated", "equivalent"]
+    altitude_m: NonNegative
+
+
 class SimulatorTable(Table):
     """The aircraft file's ``[simulator]`` table."""
+
+    fdm: Literal["linear", "jsbsim"] = "linear"
+    jsbsim: JSBSimTable | None = None
 
     latitude_deg: number(ge=-89.0, le=89.0) = 0.0
     longitude_deg: number(ge=-180.0, le=180.0) = 0.0
@@ -159,19 +172,27 @@ def vehicle_settings(aircraft: Aircraft) -> VehicleSettings:
     for key in ("sensors", "impulse_disturbance"):
         for name, value in getattr(table, key).items():
             if name not in outputs:
-                raise SimFileError(source, f"simulator.{key}.{name}", msgspec.structs.asdict(value),
-                                   f"a table per output of the aircraft: {outputs}",
-                                   problem=f"{name!r}: not outputs of the aircraft")
+                raise SimFileError(
+                    source,
+                    f"simulator.{key}.{name}",
+                    msgspec.structs.asdict(value),
+                    f"a table per output of the aircraft: {outputs}",
+                    problem=f"{name!r}: not outputs of the aircraft",
+                )
     filters = {}
     for name, sub in table.impulse_disturbance.items():
         key = f"simulator.impulse_disturbance.{name}"
         t = polynomial(sub.t, f"{key}.t", source=source, error=SimFileError)
         psi = polynomial(sub.psi, f"{key}.psi", source=source, error=SimFileError)
         if polynomials.degree(t) >= polynomials.degree(psi):
-            raise SimFileError(source, key, {"t": t.tolist(), "psi": psi.tolist()},
-                               "a strictly proper t/psi (deg t < deg psi)",
-                               problem=f"t/psi must be strictly proper, got deg t = {polynomials.degree(t)}, "
-                                       f"deg psi = {polynomials.degree(psi)}")
+            raise SimFileError(
+                source,
+                key,
+                {"t": t.tolist(), "psi": psi.tolist()},
+                "a strictly proper t/psi (deg t < deg psi)",
+                problem=f"t/psi must be strictly proper, got deg t = {polynomials.degree(t)}, "
+                f"deg psi = {polynomials.degree(psi)}",
+            )
         filters[name] = ImpulseFilter(t=t / psi[0], psi=psi / psi[0])
     sensors = {name: table.sensors.get(name, SensorTable()) for name in outputs}
     return VehicleSettings(

@@ -15,6 +15,7 @@ from pathlib import Path
 import pytest
 
 from autopilot.cli import main
+from hil.jsbsim.aircraft_toml import uncommented
 
 from .conftest import HAVE_JSBSIM
 
@@ -47,9 +48,11 @@ def test_linearize_writes_a_file_that_design_accepts(tmp_path, capsys):
         "# Made by: autopilot linearize --jsbsim c172p --airspeed 100kt --altitude 4000ft --airspeed-kind indicated"
     )
     data = tomllib.loads(text)
-    assert data["jsbsim"]["model"] == "c172p" and data["jsbsim"]["airspeed_kind"] == "indicated"
-    assert data["outputs"][0]["kind"] == "indicated" and data["outputs"][0]["trim"] == pytest.approx(51.4444, rel=1e-4)
-    assert data["actuators"]["throttle"]["kind"] == "first_order"
+    provenance = tomllib.loads(uncommented(text, "[jsbsim]"))["jsbsim"]
+    assert provenance["model"] == "c172p" and provenance["airspeed_kind"] == "indicated"
+    assert data["simulator"]["fdm"] == "jsbsim" and data["simulator"]["jsbsim"]["airspeed_kind"] == "indicated"
+    assert data["outputs"][0]["trim"] == pytest.approx(51.4444, rel=1e-4)
+    assert tomllib.loads(uncommented(text, "[actuators.elevator]"))["actuators"]["throttle"]["kind"] == "first_order"
     assert main(["design", str(out)]) == 0
     design_report = capsys.readouterr().out
     assert "stable: True" in design_report
@@ -108,11 +111,10 @@ def test_shipped_jsbsim_aircraft_files_design_and_state_what_made_them(name, cap
     path = builtin_aircraft_path(name)
     text = path.read_text()
     assert text.startswith(f"# Made by: autopilot linearize --jsbsim {name} ")
-    data = tomllib.loads(text)
-    assert data["jsbsim"]["model"] == name and data["jsbsim"]["jsbsim_version"].startswith("1.3.")
-    assert all(
-        v["rms_error_pct_of_peak"][k] <= 10.0 for v in data["jsbsim"]["validation"] for k in ("airspeed", "pitch")
-    )
+    provenance = tomllib.loads(uncommented(text, "[jsbsim]"))["jsbsim"]
+    assert provenance["model"] == name and provenance["jsbsim_version"].startswith("1.3.")
+    assert all(v["rms_error_pct_of_peak"][k] <= 10.0 for v in provenance["validation"] for k in ("airspeed", "pitch"))
+    assert tomllib.loads(text)["simulator"]["jsbsim"]["model"] == name
     assert main(["design", str(path)]) == 0
     assert "stable: True" in capsys.readouterr().out
 

@@ -74,13 +74,40 @@ def test_the_simulator_flies_the_jsbsim_c172p_in_lockstep_over_udp():
     assert frames[-1]["VFR_HUD"].throttle == round(100 * (throttle.trim + 0.05))
 
 
-def test_the_flight_model_table_is_checked():
+JSBSIM_TABLE = (
+    '[simulator.jsbsim]\nmodel = "c172p"\nairspeed_m_s = 51.44444444444445\n'
+    'airspeed_kind = "indicated"\naltitude_m = 1219.2\n'
+)
+
+
+@pytest.mark.parametrize(
+    "old, new, message",
+    [
+        ('fdm = "jsbsim"', 'fdm = "yasim"', r"simulator\.fdm: got 'yasim'; allowed: 'jsbsim' or 'linear'"),
+        (
+            "altitude_m = 1219.2\n",
+            "altitude_m = -5.0\n",
+            r"simulator\.jsbsim\.altitude_m: got -5\.0; allowed: a finite number >= 0",
+        ),
+        (
+            'airspeed_kind = "indicated"\n',
+            "",
+            r"simulator\.jsbsim\.airspeed_kind: missing; allowed: 'equivalent' or 'indicated' or 'true'",
+        ),
+        (JSBSIM_TABLE, "", r"simulator\.jsbsim: missing \(fdm = 'jsbsim' needs it\)"),
+        (
+            "airspeed_m_s = 51.44444444444445\n",
+            "airspeed_m_s = 5000.0\n",
+            r"airspeed 5000\.0 m/s is outside \[1, 1500\] m/s",
+        ),
+    ],
+)
+def test_the_flight_model_table_is_checked(old, new, message):
     text = builtin_aircraft_path("c172p").read_text()
+    assert JSBSIM_TABLE in text
     chosen = flight_model(parse_aircraft(text))
     assert chosen.fdm == "jsbsim" and chosen.model == "c172p" and chosen.condition.airspeed_kind == "indicated"
-    with pytest.raises(SimError, match=r"simulator.fdm: got 'yasim', allowed \['linear', 'jsbsim'\]"):
-        flight_model(parse_aircraft(text.replace('fdm = "jsbsim"', 'fdm = "yasim"')))
-    with pytest.raises(SimError, match=r"simulator.jsbsim: altitude -5.0 m is outside"):
-        flight_model(parse_aircraft(text.replace("altitude_m = 1219.2\n", "altitude_m = -5.0\n", 2)))
-    with pytest.raises(SimError, match=r"needs a table with exactly the keys"):
-        flight_model(parse_aircraft(text.replace('airspeed_kind = "indicated"\naltitude_m', "altitude_m")))
+    start = text.index("[simulator.jsbsim]")
+    broken = text[:start] + text[start:].replace(old, new, 1) if old != 'fdm = "jsbsim"' else text.replace(old, new)
+    with pytest.raises(SimError, match=message):
+        flight_model(parse_aircraft(broken))
