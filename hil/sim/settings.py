@@ -58,6 +58,7 @@ from hil.sim.errors import SimFileError
 TURBULENCE_LEVELS = ("off", "light", "moderate", "severe")
 
 
+
 class ActuatorsTable(Table):
     """``[simulator.actuators]``: first-order lags."""
 
@@ -172,27 +173,19 @@ def vehicle_settings(aircraft: Aircraft) -> VehicleSettings:
     for key in ("sensors", "impulse_disturbance"):
         for name, value in getattr(table, key).items():
             if name not in outputs:
-                raise SimFileError(
-                    source,
-                    f"simulator.{key}.{name}",
-                    msgspec.structs.asdict(value),
-                    f"a table per output of the aircraft: {outputs}",
-                    problem=f"{name!r}: not outputs of the aircraft",
-                )
+                raise SimFileError(source, f"simulator.{key}.{name}", msgspec.structs.asdict(value),
+                                   f"a table per output of the aircraft: {outputs}",
+                                   problem=f"{name!r}: not outputs of the aircraft")
     filters = {}
     for name, sub in table.impulse_disturbance.items():
         key = f"simulator.impulse_disturbance.{name}"
         t = polynomial(sub.t, f"{key}.t", source=source, error=SimFileError)
         psi = polynomial(sub.psi, f"{key}.psi", source=source, error=SimFileError)
         if polynomials.degree(t) >= polynomials.degree(psi):
-            raise SimFileError(
-                source,
-                key,
-                {"t": t.tolist(), "psi": psi.tolist()},
-                "a strictly proper t/psi (deg t < deg psi)",
-                problem=f"t/psi must be strictly proper, got deg t = {polynomials.degree(t)}, "
-                f"deg psi = {polynomials.degree(psi)}",
-            )
+            raise SimFileError(source, key, {"t": t.tolist(), "psi": psi.tolist()},
+                               "a strictly proper t/psi (deg t < deg psi)",
+                               problem=f"t/psi must be strictly proper, got deg t = {polynomials.degree(t)}, "
+                                       f"deg psi = {polynomials.degree(psi)}")
         filters[name] = ImpulseFilter(t=t / psi[0], psi=psi / psi[0])
     sensors = {name: table.sensors.get(name, SensorTable()) for name in outputs}
     return VehicleSettings(
