@@ -31,11 +31,17 @@ def _scalar(kind: str, rng: random.Random, zero: bool) -> object:
     raise AssertionError(kind)
 
 
+def _array_lengths_by_name(cls) -> list[int]:
+    """Array lengths of ``cls``'s fields in declaration order (pymavlink keeps them in wire order)."""
+    lengths = dict(zip(cls.ordered_fieldnames, cls.array_lengths))
+    return [lengths[name] for name in cls.fieldnames]
+
+
 def _values(cls, rng: random.Random, *, zero_tail: bool) -> list:
     """Random field values in declaration order; with ``zero_tail`` the last fields are zero (payload truncation)."""
     values = []
     n = len(cls.fieldnames)
-    for i, (kind, length) in enumerate(zip(cls.fieldtypes, cls.array_lengths_by_name())):
+    for i, (kind, length) in enumerate(zip(cls.fieldtypes, _array_lengths_by_name(cls))):
         zero = zero_tail and i >= n // 2
         if kind == "char":
             size = max(length, 1)
@@ -46,15 +52,6 @@ def _values(cls, rng: random.Random, *, zero_tail: bool) -> list:
         else:
             values.append(_scalar(kind, rng, zero))
     return values
-
-
-def _array_lengths_by_name(cls) -> list[int]:
-    lengths = dict(zip(cls.ordered_fieldnames, cls.array_lengths))
-    return [lengths[name] for name in cls.fieldnames]
-
-
-for _cls in ALL_CLASSES:
-    _cls.array_lengths_by_name = classmethod(_array_lengths_by_name)
 
 
 def _same(a, b) -> bool:
@@ -100,7 +97,7 @@ def test_every_message_packs_and_decodes_as_pymavlink(cls):
         assert unpacked is not None and len(unpacked) == 1
         got_layout, system_id, component_id, wire, start, end = unpacked[0]
         assert (got_layout, system_id, component_id, start, end) == (layout, mav.srcSystem, mav.srcComponent, 0, len(ours))
-        for name, length in zip(cls.fieldnames, cls.array_lengths_by_name()):
+        for name, length in zip(cls.fieldnames, _array_lengths_by_name(cls)):
             start = layout.wire_index(name)
             if cls.fieldtypes[cls.fieldnames.index(name)] == "char":  # one bytes value, whatever its length
                 value = wire[start].rstrip(b"\x00")
