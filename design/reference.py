@@ -26,8 +26,8 @@ row carries the residual of (6), saying so.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-from dataclasses import dataclass
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
 from decimal import Decimal
 from typing import TYPE_CHECKING
 
@@ -46,7 +46,13 @@ AGREE_DIGITS = 3
 
 @dataclass(frozen=True)
 class ReferenceRow:
-    """One printed value next to the computed one."""
+    """One printed value next to the computed one.
+
+    ``residual`` is the residual the row is judged by (``None`` when the value
+    agrees); ``residuals`` holds the relative residual of every equation
+    evaluated with the printed function of the row, by equation number, e.g.
+    ``{"(11)": 2e-5, "(6)": 0.04}``, whether or not the value agrees.
+    """
 
     quantity: str
     printed: str
@@ -56,6 +62,7 @@ class ReferenceRow:
     agrees: bool
     equation: str
     residual: float | None
+    residuals: dict[str, float] = field(default_factory=dict)
 
 
 def significant_digits(text: str) -> int:
@@ -86,6 +93,7 @@ def _rows(
     computed: np.ndarray,
     equation: str,
     residual: float,
+    residuals: Mapping[str, float],
 ) -> list[ReferenceRow]:
     rows = []
     if len(printed) != len(computed):
@@ -99,6 +107,7 @@ def _rows(
                 agrees=False,
                 equation=equation,
                 residual=residual,
+                residuals=dict(residuals),
             )
         ]
     for k, (text, value) in enumerate(zip(printed, computed)):
@@ -116,6 +125,7 @@ def _rows(
                 agrees=agrees,
                 equation=equation,
                 residual=None if agrees else residual,
+                residuals=dict(residuals),
             )
         )
     return rows
@@ -147,8 +157,9 @@ def compare_with_reference(design: ControllerDesign) -> tuple[ReferenceRow, ...]
         residual = rel(mul(printed_num, choice.d), mul(design.transfer.adj_G0[i][j], [choice.k], choice.n, printed_den))
         label = f"N[{i + 1},{j + 1}]"
         equation = "(24) N d_j = adj G0 k_j n_j"
-        rows += _rows(f"{label} gain", [gain_text], np.array([gain]), equation, residual)
-        rows += _rows(f"{label} numerator", num_texts[1:], (computed.num / gain)[1:], equation, residual)
+        residuals = {"(24)": residual}
+        rows += _rows(f"{label} gain", [gain_text], np.array([gain]), equation, residual, residuals)
+        rows += _rows(f"{label} numerator", num_texts[1:], (computed.num / gain)[1:], equation, residual, residuals)
         den_ok = len(den_roots) == polynomials.degree(computed.den) and np.allclose(
             np.sort_complex(np.roots(computed.den)) if den_roots else [], np.sort_complex(np.array(den_roots, complex)), atol=1e-9
         )
@@ -162,6 +173,7 @@ def compare_with_reference(design: ControllerDesign) -> tuple[ReferenceRow, ...]
                 agrees=bool(den_ok),
                 equation=equation,
                 residual=None if den_ok else residual,
+                residuals=dict(residuals),
             )
         )
     control = {}
@@ -186,6 +198,8 @@ def compare_with_reference(design: ControllerDesign) -> tuple[ReferenceRow, ...]
             c_printed = _floats(den_texts)
             a_printed = float(gain_text) * _floats(num_texts)
         residual_11 = rel(mul(t, p_printed), add(mul(c_printed, psi), mul(a_printed, m)))
+        residuals_6 = {"(6)": residual_6} if i in output else {}
+        residuals_11 = {"(11)": residual_11, **residuals_6}
         eq11 = "(11) t p = c psi + a m, printed p, a, c"
         residual_ac = residual_11
         if residual_6 > PRINTING_RTOL and residual_11 <= PRINTING_RTOL:
@@ -196,12 +210,15 @@ def compare_with_reference(design: ControllerDesign) -> tuple[ReferenceRow, ...]
         if i in control:
             gain_text, num_texts, den_texts = control[i]
             lead_a = channel.a[0] / channel.c[0]
-            rows += _rows(f"u*_{i + 1} gain (a/c)", [gain_text], np.array([lead_a]), eq11, residual_ac)
-            rows += _rows(f"u*_{i + 1} numerator (a)", num_texts[1:], (channel.a / channel.a[0])[1:], eq11, residual_ac)
-            rows += _rows(f"u*_{i + 1} denominator (c)", den_texts[1:], (channel.c / channel.c[0])[1:], eq11, residual_ac)
+            rows += _rows(f"u*_{i + 1} gain (a/c)", [gain_text], np.array([lead_a]), eq11, residual_ac, residuals_11)
+            rows += _rows(f"u*_{i + 1} numerator (a)", num_texts[1:], (channel.a / channel.a[0])[1:], eq11, residual_ac,
+                          residuals_11)
+            rows += _rows(f"u*_{i + 1} denominator (c)", den_texts[1:], (channel.c / channel.c[0])[1:], eq11,
+                          residual_ac, residuals_11)
         if i in output:
             num_texts, den_texts = output[i]
-            rows += _rows(f"y*_{i + 1} numerator (c)", num_texts[1:], (channel.c / channel.c[0])[1:], eq11, residual_ac)
+            rows += _rows(f"y*_{i + 1} numerator (c)", num_texts[1:], (channel.c / channel.c[0])[1:], eq11, residual_ac,
+                          residuals_11)
             rows += _rows(f"y*_{i + 1} denominator (p)", den_texts[1:], (channel.p / channel.p[0])[1:],
-                          "(6) p(-s)p(s) = psi(-s)psi(s) + q m(-s)m(s), printed p", residual_6)
+                          "(6) p(-s)p(s) = psi(-s)psi(s) + q m(-s)m(s), printed p", residual_6, residuals_6)
     return tuple(rows)

@@ -59,6 +59,7 @@ def test_printed_values_that_do_not_follow_violate_their_equation(rows, quantity
     row = rows[quantity]
     assert not row.agrees, source
     assert equation in row.equation
+    assert row.residuals[equation] == row.residual  # judged by the equation the table names
     assert row.residual is not None and row.residual > 1e-3, f"{source}: residual {row.residual}"
 
 
@@ -66,8 +67,9 @@ def test_printed_channel_2_set_satisfies_11_but_its_p_violates_6(rows) -> None:
     """The printed p_2, a_2, c_2 are consistent with (11) to printing precision; the error is in (6)."""
     row = rows["u*_2 gain (a/c) s^0"]
     assert "(11) holds for the printed p, a, c" in row.equation
-    held = float(row.equation.split("(residual ")[1].split(")")[0])
+    held = row.residuals["(11)"]
     assert held < 1e-3 < row.residual
+    assert row.residual == row.residuals["(6)"]  # the row is judged by (6), the equation the printed p violates
 
 
 def test_every_printed_value_is_in_the_table(rows) -> None:
