@@ -7,11 +7,50 @@ import signal
 import socket
 import subprocess
 import sys
+import threading
 import time
 
 import pytest
 
 from hil.sim import SimConfig, SimError, run_simulator_process
+
+
+class _Lines:
+    """The lines a child writes to stdout, read as they come (a thread each for stdout and stderr)."""
+
+    def __init__(self, process: subprocess.Popen) -> None:
+        self._lines: list[str] = []
+        self._err: list[str] = []
+        self._changed = threading.Condition()
+        self._threads = [
+            threading.Thread(target=self._read, args=(process.stdout, self._lines), daemon=True),
+            threading.Thread(target=self._read, args=(process.stderr, self._err), daemon=True),
+        ]
+        for thread in self._threads:
+            thread.start()
+
+    def _read(self, stream, into: list[str]) -> None:
+        for line in stream:
+            with self._changed:
+                into.append(line)
+                self._changed.notify_all()
+        with self._changed:
+            self._changed.notify_all()
+
+    def wait_for(self, predicate, *, timeout_s: float) -> bool:
+        """Whether a line satisfying ``predicate`` came within ``timeout_s``."""
+        with self._changed:
+            return self._changed.wait_for(lambda: any(predicate(line) for line in self._lines), timeout=timeout_s)
+
+    def join(self) -> None:
+        for thread in self._threads:
+            thread.join(timeout=10.0)
+
+    def text(self) -> str:
+        return "".join(self._lines)
+
+    def stderr(self) -> str:
+        return "".join(self._err)
 
 
 def test_process_binds_a_free_loopback_port_and_frees_it_on_exit(make_client):
@@ -45,6 +84,7 @@ def test_cli_runs_until_ctrl_c(free_udp_port, repo_root, make_client):
         [sys.executable, "-m", "autopilot", "sim", "--listen", f"udp:127.0.0.1:{free_udp_port}", "--seed", "3"],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env, cwd=repo_root,
     )
+    lines = _Lines(process)
     try:
         client = make_client(f"udpout:127.0.0.1:{free_udp_port}")
         deadline = time.monotonic() + 20.0
@@ -53,13 +93,15 @@ def test_cli_runs_until_ctrl_c(free_udp_port, repo_root, make_client):
             client.hello()
             heartbeat = client.recv("HEARTBEAT", timeout_s=1.0)
         assert heartbeat is not None
-        time.sleep(0.6)  # at least one status line
+        assert lines.wait_for(lambda line: "peers=1" in line, timeout_s=20.0), "no status line with the peer"
         process.send_signal(signal.SIGINT)
-        out, err = process.communicate(timeout=10.0)
+        process.wait(timeout=10.0)
     finally:
         if process.poll() is None:
             process.kill()
-            process.communicate()
+            process.wait()
+        lines.join()
+    out, err = lines.text(), lines.stderr()
     assert process.returncode == 0, err
     assert f"udp:127.0.0.1:{free_udp_port}" in out
     assert "Stopped." in out
