@@ -26,6 +26,7 @@ from pymavlink.dialects.v20 import common as mavlink
 from autopilot import cli
 from flight_support import STEADY_SCENARIO
 from hil.sim import SimConfig, run_simulator_process
+from logs.errors import LogError
 from logs.reader import open_run
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -34,6 +35,8 @@ EXIT_TIMEOUT_S = 20.0
 OVERRIDE_TIMEOUT_S = 3.0  # the simulator's default, ArduPilot's RC_OVERRIDE_TIME
 #: Slack on the lapse beyond the override timeout: the simulator checks lapses on its physics steps (2 ms).
 LAPSE_SLACK_S = 0.1
+#: Commands the run log must hold, flushed to disk, before the kill (and so after it).
+MIN_LOGGED_TICKS = 25
 
 
 def _start_fly(tmp_path: Path, paper_controller, sim_port: int, log: Path) -> subprocess.Popen:
@@ -62,6 +65,20 @@ def _wait_overriding(child: subprocess.Popen, sim, trim_throttle: float) -> dict
         time.sleep(0.1)
 
 
+def _wait_logged(child: subprocess.Popen, log: Path, ticks: int) -> None:
+    """Until the run log on disk (read as a killed one would be) holds more than ``ticks`` commands."""
+    deadline = time.monotonic() + START_TIMEOUT_S
+    while True:
+        assert child.poll() is None, f"autopilot fly ended early: {child.communicate(timeout=5)}"
+        assert time.monotonic() < deadline, f"the run log never held {ticks} commands"
+        try:
+            if open_run(log).counts.get("/command", 0) > ticks:
+                return
+        except LogError:
+            pass  # not yet a first flushed chunk
+        time.sleep(0.1)
+
+
 def _reap(child: subprocess.Popen) -> tuple[bytes, bytes]:
     try:
         return child.communicate(timeout=EXIT_TIMEOUT_S)
@@ -78,7 +95,7 @@ def test_sigkill_leaves_a_readable_log_and_the_vehicle_returns_to_trim(tmp_path,
         child = _start_fly(tmp_path, paper_controller, sim.port, log)
         try:
             _wait_overriding(child, sim, trim["throttle"])
-            time.sleep(1.0)  # fly a little more so a chunk has been flushed
+            _wait_logged(child, log, MIN_LOGGED_TICKS)
             before = sim.stats()
             child.send_signal(signal.SIGKILL)
             child.wait(timeout=EXIT_TIMEOUT_S)
@@ -96,11 +113,13 @@ def test_sigkill_leaves_a_readable_log_and_the_vehicle_returns_to_trim(tmp_path,
     run = open_run(log)
     assert not run.finished and run.recovered
     ticks = run.counts.get("/command", 0)
-    assert ticks > 25
+    assert ticks > MIN_LOGGED_TICKS
     capsys.readouterr()
     assert cli.main(["log", "info", str(log), "--json"]) == 0
     info = json.loads(capsys.readouterr().out)
     assert info
+    assert info["recovered"] and not info["finished"]
+    assert {c["topic"]: c["count"] for c in info["channels"]}["/command"] == ticks
     print(f"\nSIGKILL: {ticks} ticks in the recovered log; override lapsed {lapse_s - before['time_s']:.2f} s "
           f"after the last stats before the kill (timeout {OVERRIDE_TIMEOUT_S:g} s)")
 

@@ -16,7 +16,7 @@ from hil.sim import SimConfig, SimError, run_simulator_process
 
 
 class _Lines:
-    """The lines a child writes to stdout, read as they come (a thread each for stdout and stderr)."""
+    """What a child writes to stdout and stderr, read as it comes (a thread for each)."""
 
     def __init__(self, process: subprocess.Popen) -> None:
         self._lines: list[str] = []
