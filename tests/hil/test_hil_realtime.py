@@ -72,7 +72,9 @@ def test_set_message_interval_and_request_data_stream(make_client):
         client.mav.command_long_send(1, 1, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 0, mavlink.MAVLINK_MSG_ID_ATTITUDE, 100_000, 0, 0, 0, 0, 0)
         ack = client.recv("COMMAND_ACK", timeout_s=5.0)
         client.mav.request_data_stream_send(1, 1, mavlink.MAV_DATA_STREAM_POSITION, 0, 0)  # stop
-        time.sleep(0.3)
+        # a reply to a request sent after the stop: what follows it was sent after the stop took effect
+        client.mav.command_long_send(1, 1, mavlink.MAV_CMD_GET_MESSAGE_INTERVAL, 0, mavlink.MAVLINK_MSG_ID_ATTITUDE, 0, 0, 0, 0, 0, 0)
+        assert client.recv("MESSAGE_INTERVAL", timeout_s=5.0) is not None
         messages = client.collect(2.0)
         client.mav.command_long_send(1, 1, mavlink.MAV_CMD_GET_MESSAGE_INTERVAL, 0, mavlink.MAVLINK_MSG_ID_ATTITUDE, 0, 0, 0, 0, 0, 0)
         interval = client.recv("MESSAGE_INTERVAL", timeout_s=5.0)
@@ -182,6 +184,20 @@ def test_override_lapses_after_its_timeout_and_release_is_immediate(make_client)
     assert (first_after.servo2_raw, first_after.servo3_raw) == (trim_elevator_pwm, 1800)
 
 
+def _wait_stats(sim, predicate, what: str, timeout_s: float = 10.0) -> dict:
+    """The simulator's stats once ``predicate`` holds for them (polled; fails after ``timeout_s``)."""
+    deadline = time.monotonic() + timeout_s
+    while not predicate(stats := sim.stats()):
+        assert time.monotonic() < deadline, f"timed out waiting for {what}: {stats}"
+        time.sleep(0.01)
+    return stats
+
+
+def _wait_read(sim, before: dict, n: int) -> dict:
+    """The simulator's stats once it has read ``n`` more datagrams than in ``before``."""
+    return _wait_stats(sim, lambda stats: stats["datagrams_in"] >= before["datagrams_in"] + n, f"{n} datagrams read")
+
+
 def test_bad_input_is_counted_by_kind_and_never_reaches_the_state(make_client):
     config = SimConfig(flood_packets_per_s=500.0, flood_burst_packets=100, **QUIET)
     with run_simulator_process(config) as sim:
@@ -214,27 +230,26 @@ def test_bad_input_is_counted_by_kind_and_never_reaches_the_state(make_client):
                 ],
                 "pwm_out_of_range": [ours.rc_channels_override_encode(1, 1, 0, 3000, 1500, 0, 0, 0, 0, 0).pack(ours)],
             }
+            before_sends = sim.stats()
             for packets in sends.values():
                 for packet in packets:
                     raw.sendto(packet, ("127.0.0.1", sim.port))
-                    time.sleep(0.01)
-            time.sleep(0.3)
-            before_fuzz = sim.stats()
+                    time.sleep(0.01)  # paced below the flood limit
+            before_fuzz = _wait_read(sim, before_sends, sum(len(packets) for packets in sends.values()))
             rng = np.random.default_rng(1)
             for _ in range(100):  # random bytes, some starting with a MAVLink 2 marker
                 noise = rng.integers(0, 256, size=int(rng.integers(1, 300)), dtype=np.uint8).tobytes()
                 raw.sendto(noise if rng.random() < 0.5 else b"\xfd" + noise, ("127.0.0.1", sim.port))
                 time.sleep(0.002)
-            time.sleep(0.3)
-            before_flood = sim.stats()
+            before_flood = _wait_read(sim, before_fuzz, 100)
             for _ in range(3000):
                 raw.sendto(good, ("127.0.0.1", sim.port))
-            time.sleep(0.5)
+            _wait_stats(sim, lambda stats: stats["rejected"]["flood"] > 0, "the flood to be rejected")
             texts = [m.text for m in client.collect(1.5) if m.get_type() == "STATUSTEXT"]
             status = client.recv("SYS_STATUS", timeout_s=3.0)
+            before_command = sim.stats()
             client.mav.rc_channels_override_send(1, 1, 0, 1600, 0, 0, 0, 0, 0, 0)
-            time.sleep(0.3)
-            after = sim.stats()
+            after = _wait_read(sim, before_command, 1)
         finally:
             raw.close()
     expected = {kind: len(packets) for kind, packets in sends.items()}
