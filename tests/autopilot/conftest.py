@@ -100,7 +100,9 @@ class FakeVehicle:
     It answers whoever sent to it first (like a vehicle on ``udpin``), sends
     telemetry except during ``gaps`` (``(start_s, end_s)`` since its first
     packet received), and keeps every frame it receives with its
-    ``time.monotonic_ns()`` arrival.
+    ``time.monotonic_ns()`` arrival. On exit it first reads what is already
+    in its socket, so everything sent to it before the ``with`` block ends is
+    in :attr:`received` (on loopback a datagram is queued when ``sendto`` returns).
     """
 
     def __init__(self, port: int, *, gaps: tuple[tuple[float, float], ...] = (), rate_hz: float = 50.0) -> None:
@@ -142,13 +144,11 @@ class FakeVehicle:
                 data = None
             now = time.monotonic()
             if data:
-                arrival = time.monotonic_ns()
                 peer = address
                 if start is None:
                     start = now
                     next_send = next_heartbeat = now
-                for msg in self._parser.parse_buffer(data) or []:
-                    self.received.append((arrival, msg))
+                self._keep(data)
             if peer is None:
                 continue
             elapsed = now - start
@@ -161,6 +161,23 @@ class FakeVehicle:
                     self.sock.sendto(self._encoder.vfr_hud(201.2), peer)
                     self.sock.sendto(self._encoder.attitude(0.041, int(elapsed * 1000)), peer)
                     self.sent_telemetry_ns.append(time.monotonic_ns())
+        self._drain()
+
+    def _keep(self, data: bytes) -> None:
+        import time
+
+        arrival = time.monotonic_ns()
+        for msg in self._parser.parse_buffer(data) or []:
+            self.received.append((arrival, msg))
+
+    def _drain(self) -> None:
+        """Keep the datagrams already queued on the socket (each read waits at most its 2 ms timeout)."""
+        while True:
+            try:
+                data, _ = self.sock.recvfrom(65535)
+            except (TimeoutError, OSError):
+                return
+            self._keep(data)
 
     def of_type(self, name: str) -> list[tuple[int, object]]:
         return [(t, m) for t, m in self.received if m.get_type() == name]  # type: ignore[attr-defined]

@@ -43,7 +43,6 @@ def test_failsafe_rc_override_and_release_over_udp(paper, free_udp_port, fake_ve
     with fake_vehicle(free_udp_port, gaps=((1.0, 1.5),)) as vehicle:
         with MavlinkLink(config.link.connect) as link:
             result = fly(bridge, link, list_recorder, duration_s=SCENARIO.duration_s)
-        time.sleep(0.1)
     assert result.ended == "duration"
     s = result.series
     engaged = np.asarray(s.engaged, dtype=bool)
@@ -119,7 +118,6 @@ def test_sigterm_stops_cleanly_releasing_and_closing_the_log(paper, free_udp_por
             if process.poll() is None:
                 process.kill()
                 process.wait(10)
-        time.sleep(0.1)
     assert process.returncode == 130, err.decode()
     overrides = [m for _, m in vehicle.of_type("RC_CHANNELS_OVERRIDE")]
     assert overrides[-1].chan2_raw == 0 and overrides[-1].chan3_raw == 0
