@@ -18,7 +18,8 @@ from logs.reader import open_run
 ROOT = Path(__file__).resolve().parents[2]
 #: The issue's promise: a kill loses at most the last second (the recorder flushes every 0.5 s).
 MAX_LOSS_NS = 1_000_000_000
-FLY_BEFORE_KILL_S = 3.0
+#: Ticks the run log on disk must hold (flushed, as a reader of the killed file sees them) before the kill.
+TICKS_BEFORE_KILL = 50
 START_TIMEOUT_S = 60.0
 
 
@@ -52,11 +53,10 @@ def killed_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, int]:
     grandchildren: list[int] = []
     try:
         deadline = time.monotonic() + START_TIMEOUT_S
-        while not (path.exists() and _ticks_logged(path) > 0):
+        while not (path.exists() and _ticks_logged(path) > TICKS_BEFORE_KILL):
             assert child.poll() is None, "autopilot fly ended before flying"
-            assert time.monotonic() < deadline, "autopilot fly logged no tick in time"
+            assert time.monotonic() < deadline, f"autopilot fly logged no {TICKS_BEFORE_KILL} ticks in time"
             time.sleep(0.2)
-        time.sleep(FLY_BEFORE_KILL_S)
         grandchildren = _children(child.pid)
         killed_at_ns = time.monotonic_ns()
         child.send_signal(signal.SIGKILL)
@@ -81,7 +81,7 @@ def test_the_killed_file_is_recovered_missing_at_most_the_last_second(killed_run
     run = open_run(path)
     assert run.recovered and not run.finished and run.run_end is None
     ticks = run.arrays(channels.SETPOINT.topic)
-    assert len(ticks["tick"]) > 50 and list(ticks["tick"]) == list(range(len(ticks["tick"])))
+    assert len(ticks["tick"]) > TICKS_BEFORE_KILL and list(ticks["tick"]) == list(range(len(ticks["tick"])))
     last_tick_ns = int(ticks["tick_mono_ns"][-1])
     assert killed_at_ns - last_tick_ns <= MAX_LOSS_NS, (killed_at_ns - last_tick_ns) / 1e9
     assert run.recorder_stats()["dropped"] == 0
