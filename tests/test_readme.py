@@ -13,16 +13,26 @@ MAX_README_LINES = 250
 LINK = re.compile(r"!?\[[^\]]*\]\(([^)\s]+)(?:\s+\"[^\"]*\")?\)")
 
 
-def _ci_command() -> str:
+def _ci_commands() -> list[str]:
     lines = (ROOT / ".ci" / "run").read_text().splitlines()
-    commands = [ln for ln in lines if ln and not ln.startswith(("#", "set ", "cd "))]
-    assert len(commands) == 1, commands
-    return commands[0].strip()
+    return [ln.strip() for ln in lines if ln and not ln.startswith(("#", "set ", "cd "))]
+
+
+def _readme_test_command() -> str:
+    readme = README.read_text()
+    section = readme.split("## Quick start", 1)[1].split("\n## ", 1)[0]
+    [command] = [c for c in re.findall(r"^    (python3 .+)$", section, flags=re.M) if "pytest" in c]
+    return command
 
 
 def test_ci_runs_the_readme_test_command() -> None:
-    readme = README.read_text()
-    assert _ci_command() in readme
+    """The README's test command is a line of .ci/run, verbatim, and the slow tests run after it."""
+    commands = _ci_commands()
+    readme_command = _readme_test_command()
+    assert readme_command in commands, commands
+    assert readme_command.endswith("-m pytest")  # no marker: the default selection, the fast suite
+    after = commands[commands.index(readme_command) + 1:]
+    assert ".venv/bin/python -m pytest -m slow" in after, commands
 
 
 def test_readme_quick_start_has_exactly_two_commands() -> None:

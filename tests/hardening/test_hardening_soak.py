@@ -13,7 +13,7 @@ once (module fixture) and judged by two tests:
   runner's per-tick series for the summary is preallocated, so what grows is
   what leaks).
 
-Marked ``soak``; it runs by default (``-m 'not soak'`` to skip it).
+Marked ``slow``: not in the default run; ``pytest -m slow`` runs it (CI does, after the fast suite).
 """
 
 from __future__ import annotations
@@ -41,7 +41,7 @@ MAX_GROWTH_BYTES = 20 * 1024 * 1024
 WARM_UP_SIM_S = 60.0  # the baseline is the first sample after this much simulated time
 WALL_LIMIT_S = 400.0  # a bound, not a goal: 60-150 s on the shared 2-core machine
 
-pytestmark = pytest.mark.soak
+pytestmark = pytest.mark.slow
 
 
 @dataclass
