@@ -16,6 +16,14 @@ and for anything :func:`decode_datagram` declines.
 Conventions, as pymavlink: trailing zero bytes of a MAVLink 2 payload are
 not sent (at least one byte is); a short payload is read as if padded with
 zeros; ``char`` fields are ``bytes`` with trailing NULs removed.
+
+Because all of this rests on pymavlink's internals, importing the module
+checks it against the installed pymavlink (:func:`check_against_pymavlink`):
+the messages the project sends and reads must have the id, CRC extra and
+wire format written in :data:`PINNED_MESSAGES` (pymavlink
+:data:`CHECKED_PYMAVLINK`), and the codec must pack and decode one of each
+exactly as pymavlink does; otherwise the import fails with
+:class:`~hil.mavlink.errors.PymavlinkMismatch` naming the version.
 """
 
 from __future__ import annotations
@@ -23,12 +31,13 @@ from __future__ import annotations
 import binascii
 import operator
 import struct
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from typing import Any
 
 from pymavlink.dialects.v20 import common as mavlink
 
 from hil.mavlink.constants import CRC_LEN, HEADER_LEN_V2, IFLAG_SIGNED, MAGIC_V2, SIGNATURE_LEN
+from hil.mavlink.errors import PymavlinkMismatch
 
 _HEADER_V2 = struct.Struct("<BBBBBBBHB")
 _CRC = struct.Struct("<H")
@@ -302,3 +311,121 @@ def decode_datagram(
         return [_decode_frame(data[start:end], layout, wire) for layout, _, _, wire, start, end in frames]
     except (struct.error, TypeError, ValueError):
         return None
+
+
+# ------------------------------------------------------------------ the check against pymavlink
+#: The pymavlink release the codec was checked against (every message, both ways: tests/hil/test_hil_codec.py).
+CHECKED_PYMAVLINK = "2.4.50"
+#: The messages the project sends or reads, as that release's common dialect defines them:
+#: name -> (message id, CRC extra, wire format of the payload as a ``struct`` format).
+PINNED_MESSAGES: dict[str, tuple[int, int, str]] = {
+    "HEARTBEAT": (0, 50, "<IBBBBB"),
+    "SYS_STATUS": (1, 124, "<IIIHHhHHHHHHbIII"),
+    "PARAM_REQUEST_READ": (20, 214, "<hBB16s"),
+    "PARAM_REQUEST_LIST": (21, 159, "<BB"),
+    "PARAM_VALUE": (22, 220, "<fHH16sB"),
+    "PARAM_SET": (23, 168, "<fBB16sB"),
+    "ATTITUDE": (30, 39, "<Iffffff"),
+    "GLOBAL_POSITION_INT": (33, 104, "<IiiiihhhH"),
+    "SERVO_OUTPUT_RAW": (36, 222, "<IHHHHHHHHBHHHHHHHH"),
+    "REQUEST_DATA_STREAM": (66, 148, "<HBBBB"),
+    "RC_CHANNELS_OVERRIDE": (70, 124, "<HHHHHHHHBBHHHHHHHHHH"),
+    "VFR_HUD": (74, 20, "<ffffhH"),
+    "COMMAND_INT": (75, 158, "<ffffiifHBBBBB"),
+    "COMMAND_LONG": (76, 152, "<fffffffHBBB"),
+    "COMMAND_ACK": (77, 143, "<HBBiBB"),
+    "HIL_ACTUATOR_CONTROLS": (93, 47, "<QQ16fB"),
+    "HIL_STATE_QUATERNION": (115, 4, "<Q4ffffiiihhhHHhhh"),
+    "AUTOPILOT_VERSION": (148, 178, "<QQIIIIHH8B8B8B18B"),
+    "MESSAGE_INTERVAL": (244, 95, "<iH"),
+    "STATUSTEXT": (253, 83, "<B50sHB"),
+}
+_HEADER_FIELDS = ("mlen", "seq", "srcSystem", "srcComponent", "msgId", "incompat_flags", "compat_flags")
+
+
+def check_against_pymavlink(classes: Mapping[str, type[mavlink.MAVLink_message]] | None = None) -> None:
+    """Raise :class:`PymavlinkMismatch` unless pymavlink's messages are the ones the codec was checked against.
+
+    ``classes``: message name -> pymavlink class (default: the installed
+    dialect's). For each message of :data:`PINNED_MESSAGES`: its id, CRC
+    extra and payload ``struct`` format as pinned; then one message with a
+    distinct value in every field, packed by the codec and by pymavlink to
+    the same bytes, and decoded by both to the same object (attributes,
+    fields, buffer, CRC, header). Run once when the module is imported.
+    """
+    if classes is None:
+        classes = {cls.msgname: cls for cls in mavlink.mavlink_map.values() if cls.msgname in PINNED_MESSAGES}
+    packer, parser = mavlink.MAVLink(None, srcSystem=1, srcComponent=1), mavlink.MAVLink(None)
+    for name, (msg_id, crc_extra, wire_format) in PINNED_MESSAGES.items():
+        cls = classes.get(name)
+        if cls is None:
+            _mismatch(f"it has no message {name}")
+        seen = (int(cls.id), int(cls.crc_extra), cls.unpacker.format)
+        if seen != (msg_id, crc_extra, wire_format):
+            _mismatch(f"{name} is (id, CRC extra, wire format) {seen}, expected {(msg_id, crc_extra, wire_format)}")
+        problem = _round_trip_problem(cls, packer, parser)
+        if problem is not None:
+            _mismatch(f"{name}: {problem}")
+
+
+def _mismatch(what: str) -> None:
+    import importlib.metadata  # only here: it takes longer to import than the whole check takes to run
+
+    try:
+        installed = importlib.metadata.version("pymavlink")
+    except importlib.metadata.PackageNotFoundError:
+        installed = "(version unknown)"
+    raise PymavlinkMismatch(
+        f"the installed pymavlink {installed} does not match the one hil.mavlink.codec was checked against "
+        f"(pymavlink {CHECKED_PYMAVLINK}): {what}. The codec is built on pymavlink's internals; check it against "
+        f"this release (tests/hil/test_hil_codec.py) and update PINNED_MESSAGES before allowing it in pyproject.toml"
+    )
+
+
+def _sample_fields(cls: type[mavlink.MAVLink_message]) -> list[Any]:
+    """A value for every field of ``cls`` in declaration order, each distinct, within every field type's range."""
+    lengths = dict(zip(cls.ordered_fieldnames, cls.array_lengths, strict=True))
+    values: list[Any] = []
+    for i, (name, kind) in enumerate(zip(cls.fieldnames, cls.fieldtypes, strict=True)):
+        length = lengths[name]
+        if kind == "char":
+            values.append(b"pin"[:max(length, 1)])
+            continue
+        first = (i + 1) * 0.25 if kind in ("float", "double") else i + 1
+        values.append([first + k for k in range(length)] if length else first)
+    return values
+
+
+def _round_trip_problem(
+    cls: type[mavlink.MAVLink_message], packer: mavlink.MAVLink, parser: mavlink.MAVLink
+) -> str | None:
+    """How the codec and pymavlink (``packer`` packs, ``parser`` decodes) differ on a message of ``cls``, or None."""
+    # the dialect's own classes: the layout the codec will use (cached); any other (a test's): one of its own
+    layout = layout_of(cls) if mavlink.mavlink_map.get(cls.id) is cls else Layout(cls)
+    message = cls(*_sample_fields(cls))
+    seq = packer.seq
+    theirs_frame = bytes(message.pack(packer))
+    ours_frame = layout.frame(layout.payload(message), seq=seq, system_id=1, component_id=1)
+    if ours_frame != theirs_frame:
+        return f"packs to {ours_frame.hex()}, pymavlink to {theirs_frame.hex()}"
+    ours = _decode_frame(ours_frame, layout)
+    try:
+        theirs = parser.decode(bytearray(theirs_frame))
+    except (mavlink.MAVError, struct.error, TypeError, ValueError) as exc:
+        return f"pymavlink cannot decode the frame it packed: {exc}"
+    if ours.get_type() != theirs.get_type() or set(vars(ours)) != set(vars(theirs)):
+        return f"decodes to attributes {sorted(vars(ours))}, pymavlink to {sorted(vars(theirs))}"
+    for name in theirs.fieldnames:
+        if getattr(ours, name) != getattr(theirs, name):
+            return f"field {name} decodes to {getattr(ours, name)!r}, pymavlink's to {getattr(theirs, name)!r}"
+    if (ours.get_msgbuf(), ours.get_payload(), ours.get_crc()) != (
+        theirs.get_msgbuf(), theirs.get_payload(), theirs.get_crc()
+    ):
+        return "the decoded message's buffer, payload or CRC differ from pymavlink's"
+    for attr in _HEADER_FIELDS:
+        if getattr(ours._header, attr) != getattr(theirs._header, attr):
+            return f"the decoded header's {attr} differs from pymavlink's"
+    return None
+
+
+check_against_pymavlink()

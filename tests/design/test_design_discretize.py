@@ -70,7 +70,7 @@ def _tf_response(num: np.ndarray, den: np.ndarray, z: complex) -> complex:
 
 
 def _assert_same_state_space(ours: StateSpace, theirs: tuple, rtol: float) -> None:
-    for name, ref in zip("ABCD", theirs[:4]):
+    for name, ref in zip("ABCD", theirs[:4], strict=True):
         scale = max(1.0, float(np.max(np.abs(ref))))
         assert_allclose(getattr(ours, name), ref, rtol=rtol, atol=rtol * scale, err_msg=name)
 

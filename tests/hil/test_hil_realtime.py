@@ -73,7 +73,9 @@ def test_set_message_interval_and_request_data_stream(make_client):
         ack = client.recv("COMMAND_ACK", timeout_s=5.0)
         client.mav.request_data_stream_send(1, 1, mavlink.MAV_DATA_STREAM_POSITION, 0, 0)  # stop
         # a reply to a request sent after the stop: what follows it was sent after the stop took effect
-        client.mav.command_long_send(1, 1, mavlink.MAV_CMD_GET_MESSAGE_INTERVAL, 0, mavlink.MAVLINK_MSG_ID_ATTITUDE, 0, 0, 0, 0, 0, 0)
+        client.mav.command_long_send(
+            1, 1, mavlink.MAV_CMD_GET_MESSAGE_INTERVAL, 0, mavlink.MAVLINK_MSG_ID_ATTITUDE, 0, 0, 0, 0, 0, 0
+        )
         assert client.recv("MESSAGE_INTERVAL", timeout_s=5.0) is not None
         messages = client.collect(2.0)
         client.mav.command_long_send(1, 1, mavlink.MAV_CMD_GET_MESSAGE_INTERVAL, 0, mavlink.MAVLINK_MSG_ID_ATTITUDE, 0, 0, 0, 0, 0, 0)
