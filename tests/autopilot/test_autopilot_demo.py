@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import pytest
+
 from autopilot.bridge import Bridge
 from autopilot.cli import main
 from logs.channels import ATTACHMENT_AIRCRAFT, ATTACHMENT_CONFIG, ATTACHMENT_CONTROLLER, ATTACHMENT_SCENARIO
@@ -50,6 +52,7 @@ def test_split_cpus_puts_the_simulator_on_the_last_one() -> None:
     assert split_cpus_for_simulator(frozenset({5, 2, 3})) == (5, (2, 3))
 
 
+@pytest.mark.slow
 def test_real_time_demo_keeps_the_simulator_off_the_loops_cpus(tmp_path, capsys) -> None:
     import os
 

@@ -88,6 +88,7 @@ def test_the_key_is_in_the_config_file():
         parse_config_toml('[timing]\nalign_to_telemetry = "yes"\n', source="b.toml")
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(("align", "on_telemetry"), [(True, True), (True, False), (False, True)])
 def test_a_real_time_flight_aligns_its_grid_when_asked(paper, list_recorder, align, on_telemetry):
     from hil.sim import SimConfig, run_simulator_process

@@ -61,6 +61,7 @@ def _fly(controller, scenario_text: str, sim_config: SimConfig, recorder=None, l
     return scenario, bridge, result
 
 
+@pytest.mark.slow
 def test_lockstep_flight_matches_the_design_prediction_and_stays_decoupled(paper) -> None:
     # Noise, turbulence and actuator lags off: the simulator is the linear plant behind MAVLink, so the flown
     # response must be the design's sampled-loop prediction (design.prediction, same discrete controller):
@@ -101,6 +102,7 @@ def _saturate(controller, anti_windup: str):
     return saturated, gained, after, bridge
 
 
+@pytest.mark.slow
 def test_long_saturation_over_udp_ends_without_windup(paper) -> None:
     # +30 m/s (throttle pinned at full) for 30 s, then back to trim, with the simulator's servo and engine
     # lags on. Bound (docs/flying.md, "Control law"): after the release the airspeed rises by at most 5 % of the

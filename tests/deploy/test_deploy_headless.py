@@ -13,6 +13,8 @@ import os
 import subprocess
 import sys
 
+import pytest
+
 _PROBE = """
 import json, sys
 from autopilot.cli import main
@@ -22,6 +24,7 @@ print("PROBE " + json.dumps({"status": status, "rerun_modules": rerun}))
 """
 
 
+@pytest.mark.slow
 def test_flies_without_a_display_and_without_importing_rerun(repo_root, tmp_path, controller_file) -> None:
     env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
     env["PYTHONPATH"] = str(repo_root)

@@ -54,6 +54,7 @@ def test_a_missing_serial_device_is_refused_at_start(tmp_path) -> None:
         open_flight_link(f"{tmp_path / 'ttyNONE'}:921600", source_system=255, source_component=191)
 
 
+@pytest.mark.slow
 def test_flies_through_a_cable_pull_without_restart(controller_file, pty_vehicle) -> None:
     from design.controller_file import read_controller_file
 

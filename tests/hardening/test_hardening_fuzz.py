@@ -42,6 +42,7 @@ def _vehicle_tick_frames(mav: mavlink.MAVLink, k: int) -> list[bytes]:
     return [bytes(f) for f in frames]
 
 
+@pytest.mark.slow
 def test_bridge_core_takes_100k_hostile_datagrams_between_real_ticks(paper_controller, steady_scenario) -> None:
     bridge = Bridge(paper_controller.controller, steady_scenario, FlyConfig())
     corpus = build_corpus(BULK_IN_PROCESS, seed=11, vehicle_side=True)
@@ -146,6 +147,7 @@ def _fuzz_both(sock: socket.socket, sim_port: int, to_sim: list[bytes], proxy: L
     return sent_sim, sent_bridge
 
 
+@pytest.mark.slow
 def test_bridge_and_simulator_fly_on_through_a_udp_fuzz(paper_controller, steady_scenario) -> None:
     sim_config = SimConfig(turbulence="light", seed=5, flood_packets_per_s=200_000.0, flood_burst_packets=20_000)
     to_sim = [data for _, data in build_corpus(SIM_OVER_UDP, seed=21, vehicle_side=False)]

@@ -19,6 +19,8 @@ import math
 import time
 from contextlib import ExitStack
 
+import pytest
+
 from autopilot.config import FlyConfig, LinkConfig, OutputConfig
 from flight_support import ListRecorder, ThreadFlight, check_commands, decode_all, reengage_jumps, stale_engaged_ticks
 from hil.sim import SimConfig, run_simulator_process
@@ -40,6 +42,7 @@ def _events(result, name: str) -> list[tuple[int, str]]:
     return [(t, m) for t, n, _, m in result.series.events if n == name]
 
 
+@pytest.mark.slow
 def test_loss_duplicates_reordering_bursts_and_a_vehicle_reboot(paper_controller, steady_scenario) -> None:
     # as ArduPilot after boot, the vehicle streams its measurements slower than the loop needs until asked
     slow = {"ATTITUDE": 4.0, "VFR_HUD": 4.0}
@@ -100,6 +103,7 @@ def test_loss_duplicates_reordering_bursts_and_a_vehicle_reboot(paper_controller
           f"{max(max(j) for j in jumps):.1e}), engaged {sum(lossy)}/{len(lossy)} under 20 % loss, proxy {proxy.counts}")
 
 
+@pytest.mark.slow
 def test_override_lapse_stall_and_bridge_restart_with_rc_override(paper_controller, steady_scenario) -> None:
     sim_config = SimConfig(seed=5, turbulence="off", override_timeout_s=1.0)
     trim = {s.name: s.trim for s in paper_controller.controller.outputs}

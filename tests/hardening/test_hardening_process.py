@@ -88,6 +88,7 @@ def _reap(child: subprocess.Popen) -> tuple[bytes, bytes]:
             child.communicate(timeout=10)
 
 
+@pytest.mark.slow
 def test_sigkill_leaves_a_readable_log_and_the_vehicle_returns_to_trim(tmp_path, paper_controller, capsys) -> None:
     trim = {s.name: s.trim for s in paper_controller.controller.outputs}
     log = tmp_path / "killed.mcap"
@@ -124,6 +125,7 @@ def test_sigkill_leaves_a_readable_log_and_the_vehicle_returns_to_trim(tmp_path,
           f"after the last stats before the kill (timeout {OVERRIDE_TIMEOUT_S:g} s)")
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGINT], ids=["SIGTERM", "SIGINT"])
 def test_sigterm_and_ctrl_c_release_the_override_and_finish_the_log(tmp_path, paper_controller, signum) -> None:
     trim = {s.name: s.trim for s in paper_controller.controller.outputs}
