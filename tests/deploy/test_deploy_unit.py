@@ -92,6 +92,7 @@ def signed_sim():
         yield sim
 
 
+@pytest.mark.slow
 def test_exec_start_runs_to_the_end_of_a_short_flight(repo_root, tmp_path, controller_file, controller_sha256, signed_sim) -> None:
     argv, env = _command(repo_root, tmp_path, signed_sim.connect_url, controller_file, controller_sha256)
     done = subprocess.run(argv + ["--duration", "1.5"], cwd=tmp_path, env=env, capture_output=True, text=True, timeout=60)
@@ -101,6 +102,7 @@ def test_exec_start_runs_to_the_end_of_a_short_flight(repo_root, tmp_path, contr
     assert signed_sim.stats()["accepted_commands"] > 0  # it did fly: RC overrides, signed, were taken
 
 
+@pytest.mark.slow
 def test_exec_start_stops_cleanly_on_sigterm(repo_root, tmp_path, controller_file, controller_sha256, signed_sim) -> None:
     argv, env = _command(repo_root, tmp_path, signed_sim.connect_url, controller_file, controller_sha256)
     process = subprocess.Popen(argv, cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
