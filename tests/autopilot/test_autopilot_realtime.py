@@ -40,9 +40,9 @@ def test_failsafe_rc_override_and_release_over_udp(paper, free_udp_port, fake_ve
         output=OutputConfig(kind="rc-override"),
     )
     bridge = Bridge(paper.controller, SCENARIO, config)
-    with fake_vehicle(free_udp_port, gaps=((1.0, 1.5),)) as vehicle:
-        with MavlinkLink(config.link.connect) as link:
-            result = fly(bridge, link, list_recorder, duration_s=SCENARIO.duration_s)
+    # the link closes (its final release sent) before the vehicle stops, which keeps what is queued for it
+    with fake_vehicle(free_udp_port, gaps=((1.0, 1.5),)) as vehicle, MavlinkLink(config.link.connect) as link:
+        result = fly(bridge, link, list_recorder, duration_s=SCENARIO.duration_s)
     assert result.ended == "duration"
     s = result.series
     engaged = np.asarray(s.engaged, dtype=bool)
