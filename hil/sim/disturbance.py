@@ -14,9 +14,30 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 from scipy.linalg import block_diag, expm
-from scipy.signal import tf2ss
 
 from hil.sim.settings import ImpulseFilter
+
+
+def controllable_form(num: Sequence[float], den: Sequence[float]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(A, b, c)`` of the strictly proper part of ``num/den`` in controllable canonical form.
+
+    The realization ``scipy.signal.tf2ss`` gives (first row of ``A`` is
+    ``-den[1:]/den[0]``, ``b = e1``, ``c = num[1:] - num[0] den[1:]`` after
+    normalising ``den`` monic and padding ``num`` to its length), written out
+    so that the simulator does not import ``scipy.signal`` (seconds of start-up).
+    The direct term is dropped: an impulse through it has no state to act on.
+    """
+    den = np.trim_zeros(np.atleast_1d(np.asarray(den, dtype=float)), "f")
+    num = np.trim_zeros(np.atleast_1d(np.asarray(num, dtype=float)), "f")
+    if den.size == 0 or num.size > den.size:
+        raise ValueError(f"improper or empty transfer function: num {num.tolist()}, den {den.tolist()}")
+    num, den = num / den[0], den / den[0]
+    order = den.size - 1
+    num = np.concatenate([np.zeros(den.size - num.size), num])
+    a = np.vstack([-den[1:][np.newaxis, :], np.eye(order - 1, order)]) if order else np.zeros((0, 0))
+    b = np.eye(order, 1)
+    c = (num[1:] - num[0] * den[1:])[np.newaxis, :]
+    return a, b, c
 
 
 class ImpulseDisturbance:
@@ -37,7 +58,7 @@ class ImpulseDisturbance:
             if f is None:
                 sizes.append(0)
                 continue
-            a, b, c, _ = tf2ss(f.t, f.psi)
+            a, b, c = controllable_form(f.t, f.psi)
             blocks_a.append(a)
             cols_b.append(b[:, 0])
             rows_c.append(c[0])
