@@ -31,11 +31,11 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from autopilot.bridge import Bridge
 from autopilot.config import FlyConfig
-from autopilot.exposure import link_exposure
 from autopilot.errors import AutopilotError, ConfigError
+from autopilot.exposure import link_exposure
 from autopilot.link import check_url
+from autopilot.realtime_os import LEVEL_WARNING, preemption_note, probe_realtime, realtime_request
 from autopilot.scenario import default_scenario_path, read_scenario_file
-from autopilot.scheduler import LEVEL_WARNING, preemption_note, probe_realtime, realtime_request
 from autopilot.signing import signing_config
 from design.controller_file import read_controller_file
 from design.errors import DesignError

@@ -4,7 +4,7 @@ A user-space stamp taken when the loop reads a datagram is late by however
 long the datagram waited in the socket: the loop's wake-up from ``select``
 (0.1-0.3 ms on a virtual machine), or the rest of a spin or a tick that was
 running when it came. The telemetry-to-command latency and the alignment of
-the tick grid to the telemetry (:class:`autopilot.scheduler.PhaseAligner`)
+the tick grid to the telemetry (:class:`autopilot.timing.PhaseAligner`)
 both need the arrival itself. Linux stamps every datagram as the kernel
 receives it when the socket has ``SO_TIMESTAMPNS`` on, and hands the stamp
 (``CLOCK_REALTIME``) with the data to ``recvmsg``.

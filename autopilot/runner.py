@@ -11,7 +11,7 @@ the recorder (which never waits). Nothing else: every decision is the
 bridge's, so replay can re-execute it.
 
 * Real time (:func:`fly`, ``lockstep=False``): ticks on absolute monotonic
-  deadlines (:class:`~autopilot.scheduler.DeadlineClock`), flight time
+  deadlines (:class:`~autopilot.timing.DeadlineClock`), flight time
   ``k * period``; while waiting it sleeps in ``select`` on the link so
   packets are read as they arrive, and reads the link as it spins. Once the
   grid is aligned to the telemetry (``align_to_telemetry``), a tick whose
@@ -45,17 +45,9 @@ from pymavlink.dialects.v20 import common as mavlink
 from autopilot.bridge import Bridge, TickOutput
 from autopilot.collector import SlackCollector
 from autopilot.errors import LinkError
+from autopilot.realtime_os import LEVEL_INFO, LEVEL_WARNING, enter_realtime, realtime_request
 from autopilot.recording import Recorder
-from autopilot.scheduler import (
-    POLL_STOP_NS,
-    SPIN_MAX_PERIOD_SHARE,
-    LEVEL_INFO,
-    LEVEL_WARNING,
-    enter_realtime,
-    loop_deadlines,
-    realtime_request,
-    telemetry_aligner,
-)
+from autopilot.timing import POLL_STOP_NS, SPIN_MAX_PERIOD_SHARE, loop_deadlines, telemetry_aligner
 
 TOPIC_IN = "/mavlink/in"
 TOPIC_OUT = "/mavlink/out"
@@ -79,7 +71,7 @@ LOCKSTEP_BACKLOG_WAIT_S = 0.5
 #: the same host sends the next frame within it, which saves a sleep and a
 #: wake-up (about 35 µs on a virtual machine) per frame; the cost is at most
 #: this much CPU per frame when the simulator is slower. In real time the
-#: loop never spins while waiting for telemetry (see :mod:`autopilot.scheduler`).
+#: loop never spins while waiting for telemetry (see :mod:`autopilot.timing`).
 LOCKSTEP_SPIN_S = 0.0005
 #: Lockstep only: queued log records written on the loop's thread between two
 #: reads while it waits for the next frame (see ``_spin_for_frame``).
@@ -218,7 +210,7 @@ class FlightResult:
     ``achieved_rate_hz`` is ticks per second of the monotonic clock between
     the first and last tick (in lockstep, frames flown per wall-clock second);
     in real time with ``align_to_telemetry``, from ``aligned_at_tick`` (the
-    first tick on the delayed grid, see :class:`~autopilot.scheduler.PhaseAligner`)
+    first tick on the delayed grid, see :class:`~autopilot.timing.PhaseAligner`)
     to the last, since the delay is a deliberate phase step, not drift.
     ``alignments`` counts them (more than one when the telemetry's phase
     moved in flight; ``aligned_at_tick`` is then the latest).
@@ -448,7 +440,7 @@ def _finish_tick(
 
 
 class _TelemetryPacing:
-    """The grid aligned to the telemetry (:class:`~autopilot.scheduler.PhaseAligner`), and ticks run on it.
+    """The grid aligned to the telemetry (:class:`~autopilot.timing.PhaseAligner`), and ticks run on it.
 
     Once aligned, the spin covers the arrival window and, with
     ``tick_on_telemetry``, :meth:`poll` ends the wait as soon as fresh

@@ -190,7 +190,7 @@ def _place_simulator(pid: int, config: Any) -> tuple[int, tuple[int, ...]] | Non
     Returns ``(simulator CPU, loop CPUs)``, or ``None`` (lockstep, a chosen affinity, one CPU, or no
     affinity on this platform: everything stays where the kernel puts it).
     """
-    from autopilot.scheduler import split_cpus_for_simulator
+    from autopilot.realtime_os import split_cpus_for_simulator
 
     if config.timing.lockstep or config.timing.cpu_affinity is not None or not hasattr(os, "sched_setaffinity"):
         return None

@@ -16,7 +16,7 @@ from autopilot.config.checks import (
     set_enum,
 )
 from autopilot.errors import ConfigError
-from autopilot.scheduler import CPU_DMA_LATENCY_MAX_US, SchedPolicy
+from autopilot.realtime_os import CPU_DMA_LATENCY_MAX_US, SchedPolicy
 
 RATE_MIN_HZ, RATE_MAX_HZ = 10.0, 400.0
 #: The highest RC channel RC_CHANNELS_OVERRIDE carries (MAVLink 2).
@@ -115,7 +115,7 @@ class TimingConfig:
     frame when ``lockstep`` (``lockstep_timeout_s``: how long a frame may be
     missing before a warning).
 
-    Real time (:func:`autopilot.scheduler.enter_realtime`, for the loop
+    Real time (:func:`autopilot.realtime_os.enter_realtime`, for the loop
     thread of a real-time flight only): ``sched_policy`` ``auto`` takes
     SCHED_FIFO at ``sched_priority`` when permitted and warns (an event) when
     not, ``fifo`` (``--sched-fifo``) refuses to fly without it, ``other``
@@ -126,10 +126,10 @@ class TimingConfig:
 
     The spin margin starts at ``spin_us`` and, with
     ``spin_adaptive``, follows the measured sleep overshoot
-    (:class:`autopilot.scheduler.SpinMargin`), at most ``spin_max_us`` and a
+    (:class:`autopilot.timing.SpinMargin`), at most ``spin_max_us`` and a
     fifth of the period. ``align_to_telemetry``: once, after 1.5 s, delay the
     deadline grid to just after the telemetry's arrival phase
-    (:class:`autopilot.scheduler.PhaseAligner`), so a sample waits ~0.1 ms
+    (:class:`autopilot.timing.PhaseAligner`), so a sample waits ~0.1 ms
     plus its scatter for its tick instead of up to a period.
     ``tick_on_telemetry``: once aligned, the spin before each deadline covers
     the telemetry's arrival window and reads the link; the tick runs as soon

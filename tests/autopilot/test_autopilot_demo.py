@@ -43,7 +43,7 @@ def test_demo_flies_logs_and_replays_bit_identically(tmp_path, capsys) -> None:
 
 
 def test_split_cpus_puts_the_simulator_on_the_last_one() -> None:
-    from autopilot.scheduler import split_cpus_for_simulator
+    from autopilot.realtime_os import split_cpus_for_simulator
 
     assert split_cpus_for_simulator({0}) is None
     assert split_cpus_for_simulator({0, 1}) == (1, (0,))

@@ -12,7 +12,7 @@ from autopilot.errors import AutopilotError
 from autopilot.link import MavlinkLink
 from autopilot.runner import fly
 from autopilot.scenario import parse_scenario_toml
-from autopilot.scheduler import PhaseAligner
+from autopilot.timing import PhaseAligner
 
 PERIOD = 10_000_000
 
@@ -186,7 +186,7 @@ def test_a_failing_rehearsal_stops_the_rehearsals_and_not_the_flight(paper, vehi
     from autopilot.bridge import LEVEL_WARNING
     from autopilot.recording import NullRecorder
     from autopilot.runner import _Io, _TelemetryPacing
-    from autopilot.scheduler import DeadlineClock
+    from autopilot.timing import DeadlineClock
 
     bridge = Bridge(paper.controller, parse_scenario_toml("name = 'hold'\nduration_s = 5.0\n", source="hold"),
                     FlyConfig())

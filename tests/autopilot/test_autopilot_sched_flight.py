@@ -19,9 +19,9 @@ from autopilot.commands import fly as fly_command
 from autopilot.config import FlyConfig, LinkConfig, TimingConfig, parse_config_toml
 from autopilot.errors import ConfigError
 from autopilot.link import MavlinkLink
+from autopilot.realtime_os import get_timer_slack_ns, realtime_request
 from autopilot.runner import fly
 from autopilot.scenario import parse_scenario_toml
-from autopilot.scheduler import get_timer_slack_ns, realtime_request
 
 SCENARIO = parse_scenario_toml("name = 'hold'\nduration_s = 0.6\n", source="hold")
 

@@ -17,7 +17,7 @@ import pytest
 
 from autopilot.config import FlyConfig, TimingConfig
 from autopilot.errors import AutopilotError
-from autopilot.scheduler import POLL_STOP_NS, SPIN_MAX_PERIOD_SHARE, DeadlineClock, SpinMargin, loop_deadlines
+from autopilot.timing import POLL_STOP_NS, SPIN_MAX_PERIOD_SHARE, DeadlineClock, SpinMargin, loop_deadlines
 
 BIN_NS = 5_000
 GUARD_NS = 30_000

@@ -25,7 +25,7 @@ from pathlib import Path
 import pytest
 
 from autopilot.errors import AutopilotError
-from autopilot.scheduler import (
+from autopilot.realtime_os import (
     LEVEL_WARNING,
     RealtimeRequest,
     enter_realtime,
@@ -201,7 +201,7 @@ def test_bad_requests_are_refused(field, value) -> None:
 _UNPRIVILEGED_PROBE = """
 import json, sys
 from autopilot.errors import AutopilotError
-from autopilot.scheduler import RealtimeRequest, enter_realtime
+from autopilot.realtime_os import RealtimeRequest, enter_realtime
 out = {}
 state = enter_realtime(RealtimeRequest(sched_policy="auto"))
 out["auto"] = {"policy": state.policy, "locked": state.memory_locked, "notes": state.notes}
@@ -280,7 +280,7 @@ def test_cpu_dma_latency_is_held_while_inside_and_released_after() -> None:
 
 def test_cpu_dma_latency_refused_is_a_warning() -> None:
     out = _unprivileged(
-        "import json\nfrom autopilot.scheduler import RealtimeRequest, enter_realtime\n"
+        "import json\nfrom autopilot.realtime_os import RealtimeRequest, enter_realtime\n"
         "s = enter_realtime(RealtimeRequest(sched_policy='other', lock_memory=False, cpu_dma_latency_us=0))\n"
         "print(json.dumps({'held': s.cpu_dma_latency_us, 'notes': s.notes}))\n"
     )
@@ -311,7 +311,7 @@ def test_kernel_preemption_is_read_from_the_kernel() -> None:
 
 @pytest.mark.parametrize("mode, warned", [("none", True), ("voluntary", True), ("full", False), ("rt", False), ("unknown", False)])
 def test_preemption_note_warns_when_kernel_work_is_not_preempted(monkeypatch, mode, warned) -> None:
-    import autopilot.scheduler as scheduler
+    import autopilot.realtime_os as scheduler
 
     monkeypatch.setattr(scheduler, "kernel_preemption", lambda: (mode, "test"))
     level, text = preemption_note()

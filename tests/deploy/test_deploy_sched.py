@@ -16,11 +16,11 @@ import tomllib
 from pathlib import Path
 
 import pytest
+from unit_file import unit_entries
 
 from autopilot.config import FlyConfig, LinkConfig, TimingConfig, config_from_mapping
 from autopilot.deployment import FAIL, OK, WARN, check_files, realtime_check
-from autopilot.scheduler import RealtimeRequest, kernel_preemption, probe_realtime
-from unit_file import unit_entries
+from autopilot.realtime_os import RealtimeRequest, kernel_preemption, probe_realtime
 
 
 def test_the_shipped_unit_permits_what_the_shipped_config_asks(repo_root) -> None:

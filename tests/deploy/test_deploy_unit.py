@@ -36,7 +36,7 @@ KEY = bytes(range(1, 33))
 
 def _fifo_permitted(config) -> bool:
     from autopilot.errors import AutopilotError
-    from autopilot.scheduler import probe_realtime, realtime_request
+    from autopilot.realtime_os import probe_realtime, realtime_request
 
     try:
         probe_realtime(realtime_request(config))
