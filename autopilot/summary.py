@@ -29,7 +29,7 @@ from typing import Any
 
 import numpy as np
 
-from autopilot.runner import FlightResult
+from autopilot.flight_series import FlightResult
 from autopilot.scenario import Scenario
 
 

@@ -41,7 +41,7 @@ used to the command sent; in real time this includes any wait for the
 tick), and for the ticks run on their telemetry their share and reaction
 (wake minus that telemetry's arrival: reading and decoding it). This loop
 aligns its deadline grid to the telemetry's arrival phase 1.5 s into the
-flight, and again if the phase moves (:class:`autopilot.scheduler.PhaseAligner`):
+flight, and again if the phase moves (:class:`autopilot.timing.PhaseAligner`):
 those steps are deliberate, so its achieved rate and telemetry-to-command
 figures are taken from the first tick on the last aligned grid; lateness,
 overruns and CPU cover the whole run.
@@ -73,10 +73,10 @@ from autopilot.bridge import Bridge  # noqa: E402
 from autopilot.config import FlyConfig, LinkConfig, TimingConfig  # noqa: E402
 from autopilot.link import MavlinkLink  # noqa: E402
 from autopilot.recording import NullRecorder  # noqa: E402
-from autopilot.runner import fly, wait_for_vehicle  # noqa: E402
-from autopilot.runner import _Io  # noqa: E402  (the same reads the loop does)
+from autopilot.loop_link import LoopLink, wait_for_vehicle  # noqa: E402  (the same reads the loop does)
+from autopilot.runner import fly  # noqa: E402
 from autopilot.scenario import parse_scenario_toml  # noqa: E402
-from autopilot.scheduler import split_cpus_for_simulator  # noqa: E402
+from autopilot.realtime_os import split_cpus_for_simulator  # noqa: E402
 from design.aircraft_file import builtin_aircraft_path, read_aircraft_file  # noqa: E402
 from design.controller_file import controller_document, parse_controller_document  # noqa: E402
 from design.pipeline import design_controller  # noqa: E402
@@ -104,7 +104,7 @@ def _sim(rate_hz: float, *, lockstep: bool) -> SimConfig:
 
 
 #: ``--pin`` (default with two CPUs or more): the simulator's process on one CPU, the flying thread on the
-#: others, as ``autopilot fly`` places its built-in simulator (:func:`autopilot.scheduler.split_cpus_for_simulator`).
+#: others, as ``autopilot fly`` places its built-in simulator (:func:`autopilot.realtime_os.split_cpus_for_simulator`).
 PIN: dict = {"placement": None, "all": None}
 
 
@@ -232,7 +232,7 @@ def run_naive_loop(controller, rate_hz: float, duration_s: float) -> dict[str, f
             os.sched_setaffinity(0, set(_loop_cpus()))
         bridge = Bridge(controller, scenario, config)
         with MavlinkLink(sim.connect_url) as link:
-            io = _Io(bridge, link, NullRecorder(), time.monotonic_ns)
+            io = LoopLink(bridge, link, NullRecorder(), time.monotonic_ns)
             wait_for_vehicle(io, config.link.heartbeat_wait_s)
             lateness, ticks, t2c = [], [], []
             tick_cpu = _TickCpu()
@@ -334,6 +334,163 @@ def run_lockstep(controller, controller_text: str, rate_hz: float, flight_s: flo
     }
 
 
+#: The ablation (``--ablation``): each latency mechanism of this loop turned off alone, against all of them on,
+#: at 100 Hz. Name -> (TimingConfig keys, pin the simulator, Python's collector between ticks).
+ABLATION: dict[str, tuple[dict, bool, bool]] = {
+    "all on": ({}, True, True),
+    "-rehearsal": ({"warm_tick_path": False}, True, True),
+    "-tick_on_telem": ({"tick_on_telemetry": False}, True, True),
+    "-spin margin": ({"spin_us": 0.0, "spin_adaptive": False}, True, True),
+    "-gc collector": ({}, True, False),
+    "-SCHED_FIFO": ({"sched_policy": "other"}, True, True),
+    "-pinning": ({}, False, True),
+}
+
+
+class _AutomaticCollector:
+    """Python's own automatic collection left on (the ablation of :class:`autopilot.collector.SlackCollector`)."""
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc) -> None:
+        return None
+
+    def collect(self) -> None:
+        return None
+
+    def describe(self) -> str:
+        return "garbage collection automatic (CPython's thresholds, inside ticks)"
+
+
+def _ablation_samples(controller, rate_hz: float, duration_s: float, timing: dict, *, pin: bool, collector: bool):
+    """One flight of this loop with ``timing`` over the defaults: its per-tick arrays, CPU and wall seconds."""
+    import autopilot.loop_link as loop_link_module
+
+    scenario = parse_scenario_toml(HOLD, source="hold")
+    affinity = {"cpu_affinity": _loop_cpus()} if pin else {}
+    config = FlyConfig(timing=TimingConfig(rate_hz=rate_hz, **{**affinity, **timing}), link=LinkConfig(heartbeat_wait_s=30.0))
+    tick_cpu = _TickCpu()
+    slack_collector = loop_link_module.SlackCollector
+    if not collector:
+        loop_link_module.SlackCollector = _AutomaticCollector
+    try:
+        with run_simulator_process(_sim(rate_hz, lockstep=False)) as sim:
+            if pin:
+                _pin_sim(sim)
+            bridge = Bridge(controller, scenario, config)
+            with MavlinkLink(sim.connect_url) as link:
+                result = fly(bridge, link, NullRecorder(), duration_s=duration_s, on_tick=tick_cpu)
+    finally:
+        loop_link_module.SlackCollector = slack_collector
+    s = result.series
+    steady = result.aligned_at_tick or 0
+    early = np.asarray(s.early, dtype=bool)
+    cpu_s, wall_s = tick_cpu.cpu_and_wall_s()
+    rehearsed = sum(int(m.group(1)) for e in s.events if (m := re.match(r"rehearsed the tick's code before (\d+)", e[3])))
+    return {
+        "lateness_us": np.asarray(s.lateness_us)[~early],
+        "t2c_us": np.asarray(s.telemetry_to_command_us)[steady:],
+        "early": early[steady:],
+        "ticks": len(s.tick_mono_ns),
+        "overruns": result.overruns,
+        "cpu_s": cpu_s,
+        "wall_s": wall_s,
+        "rehearsals": rehearsed,
+        "policy": tick_cpu.policy,
+        "steal_pct": tick_cpu.steal_pct(),
+    }
+
+
+def run_ablation(controller, rate_hz: float, round_s: float, rounds: int) -> list[dict]:
+    """Every :data:`ABLATION` config, ``rounds`` times in turn (``round_s`` each), so that a host whose load
+    drifts loads them alike; each row pools its rounds."""
+    pooled: dict[str, list[dict]] = {name: [] for name in ABLATION}
+    for k in range(rounds):
+        names = list(ABLATION) if k % 2 == 0 else list(reversed(ABLATION))
+        for name in names:
+            timing, pin, collector = ABLATION[name]
+            pooled[name].append(_ablation_samples(controller, rate_hz, round_s, timing, pin=pin, collector=collector))
+        print(f"  ablation round {k + 1}/{rounds} done", file=sys.stderr)
+    rows = []
+    for name, runs in pooled.items():
+        t2c = np.concatenate([r["t2c_us"] for r in runs])
+        late = np.concatenate([r["lateness_us"] for r in runs])
+        early = np.concatenate([r["early"] for r in runs])
+        ticks = sum(r["ticks"] for r in runs)
+        rows.append({
+            "name": name, "rate_hz": rate_hz, "ticks": ticks,
+            "t2c_p50_us": _pct(t2c, 50), "t2c_p99_us": _pct(t2c, 99),
+            "late_p50_us": _pct(late, 50), "late_p99_us": _pct(late, 99),
+            "early_pct": 100.0 * early.mean() if len(early) else float("nan"),
+            "overruns": sum(r["overruns"] for r in runs),
+            "cpu_per_tick_us": 1e6 * sum(r["cpu_s"] for r in runs) / max(ticks - len(runs), 1),
+            "cpu_pct": 100.0 * sum(r["cpu_s"] for r in runs) / sum(r["wall_s"] for r in runs),
+            "rehearsals": sum(r["rehearsals"] for r in runs),
+            "policy": "/".join(sorted({r["policy"] for r in runs})),
+            "steal_pct": float(np.mean([r["steal_pct"] for r in runs])),
+        })
+    return rows
+
+
+def print_ablation(rows: list[dict], round_s: float, rounds: int) -> None:
+    """The ablation table, and what each mechanism buys: the cut in telemetry-to-command p99 with it on."""
+    print(f"\nAblation at {rows[0]['rate_hz']:g} Hz, the same run: each latency mechanism off alone, {rounds} rounds "
+          f"of {round_s:g} s per config, interleaved (rows pool their rounds):\n")
+    head = (f"{'config':<15} {'policy':<8} {'ticks':>6} {'t2c p50':>8} {'t2c p99':>8} {'late p50':>9} {'p99':>7} "
+            f"{'early %':>7} {'overruns':>8} {'cpu/tick':>9} {'cpu %':>6} {'rehearsals':>10} {'steal %':>7}")
+    print(head)
+    print("-" * len(head))
+    for r in rows:
+        print(f"{r['name']:<15} {r['policy']:<8} {r['ticks']:>6} {r['t2c_p50_us']:>8.0f} {r['t2c_p99_us']:>8.0f} "
+              f"{r['late_p50_us']:>9.1f} {r['late_p99_us']:>7.1f} {r['early_pct']:>7.1f} {r['overruns']:>8} "
+              f"{r['cpu_per_tick_us']:>9.1f} {r['cpu_pct']:>6.2f} {r['rehearsals']:>10} {r['steal_pct']:>7.2f}")
+    print("(µs; t2c from the last alignment on, lateness over the ticks that waited for their deadline; "
+          "each '-' row is 'all on' with that one mechanism off)\n")
+    base = rows[0]
+    for r in rows[1:]:
+        cut = 100.0 * (r["t2c_p99_us"] - base["t2c_p99_us"]) / r["t2c_p99_us"]
+        cpu = base["cpu_per_tick_us"] - r["cpu_per_tick_us"]
+        print(f"  {r['name'][1:]:<14} cuts t2c p99 by {cut:+6.1f} % ({r['t2c_p99_us']:.0f} -> {base['t2c_p99_us']:.0f} µs), "
+              f"late p99 {r['late_p99_us']:.0f} -> {base['late_p99_us']:.0f} µs, costs {cpu:+.1f} µs CPU per tick")
+
+
+def run_low_cpu(controller, rate_hz: float, duration_s: float) -> list[dict]:
+    """The ``low-cpu`` timing mode against the default ``low-latency`` one, one flight each at ``rate_hz``."""
+    rows = []
+    for mode in ("low-cpu", "low-latency"):
+        r = _ablation_samples(controller, rate_hz, duration_s, {"mode": mode}, pin=True, collector=True)
+        rows.append({
+            "mode": mode, "rate_hz": rate_hz, "ticks": r["ticks"], "policy": r["policy"],
+            "late_p50_us": _pct(r["lateness_us"], 50), "late_p99_us": _pct(r["lateness_us"], 99),
+            "late_max_us": float(np.nanmax(r["lateness_us"])), "overruns": r["overruns"],
+            "t2c_p50_us": _pct(r["t2c_us"], 50), "t2c_p99_us": _pct(r["t2c_us"], 99),
+            "cpu_per_tick_us": 1e6 * r["cpu_s"] / max(r["ticks"] - 1, 1), "cpu_pct": 100.0 * r["cpu_s"] / r["wall_s"],
+            "steal_pct": r["steal_pct"],
+        })
+    return rows
+
+
+def print_low_cpu(rows: list[dict], duration_s: float) -> list[tuple[str, float, float]]:
+    """The timing modes side by side, and the low-CPU mode's goals."""
+    print(f"\nTiming modes at {rows[0]['rate_hz']:g} Hz, {duration_s:g} s each (cpu: the process's user + system time, "
+          "getrusage, from the first tick to the last):\n")
+    head = (f"{'mode':<12} {'policy':<8} {'ticks':>6} {'late p50':>9} {'p99':>7} {'max':>7} {'overruns':>8} "
+            f"{'t2c p50':>8} {'t2c p99':>8} {'cpu/tick':>9} {'cpu %':>6} {'steal %':>7}")
+    print(head)
+    print("-" * len(head))
+    for r in rows:
+        print(f"{r['mode']:<12} {r['policy']:<8} {r['ticks']:>6} {r['late_p50_us']:>9.1f} {r['late_p99_us']:>7.0f} "
+              f"{r['late_max_us']:>7.0f} {r['overruns']:>8} {r['t2c_p50_us']:>8.0f} {r['t2c_p99_us']:>8.0f} "
+              f"{r['cpu_per_tick_us']:>9.1f} {r['cpu_pct']:>6.2f} {r['steal_pct']:>7.2f}")
+    low = rows[0]
+    return [
+        (f"[low-cpu, {low['policy']}] CPU <= 2 % of one core at {low['rate_hz']:g} Hz", low["cpu_pct"], 2.0),
+        (f"[low-cpu, {low['policy']}] timer-wake lateness p99 < 1000 µs at {low['rate_hz']:g} Hz",
+         low["late_p99_us"], 1000.0),
+    ]
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--quick", action="store_true", help="5 s per run instead of 30 s")
@@ -350,11 +507,19 @@ def main() -> int:
         help="real-time rows: the simulator on the first CPU, the flying thread on the last "
         "(default with two CPUs or more; --no-pin lets the kernel place them)",
     )
+    parser.add_argument("--ablation-only", action="store_true", help="only the ablation table (about 5 min; 1 with --quick)")
     args = parser.parse_args()
     PIN["all"] = os.sched_getaffinity(0)
     PIN["placement"] = split_cpus_for_simulator(PIN["all"]) if args.pin else None
     duration_s = 5.0 if args.quick else 30.0
     controllers = {rate: _controller(rate) for rate in RATES_HZ}
+    round_s, rounds = (2.5 if args.quick else 10.0), 3
+    ablation = run_ablation(controllers[100.0][0], 100.0, round_s, rounds)
+    low_cpu = run_low_cpu(controllers[50.0][0], 50.0, duration_s)
+    if args.ablation_only:
+        print_ablation(ablation, round_s, rounds)
+        _print_goals(print_low_cpu(low_cpu, duration_s), [])
+        return 0
     default_policy = "fifo" if args.sched_fifo else "auto"
     rows = []
     for rate in RATES_HZ:
@@ -413,6 +578,9 @@ def main() -> int:
             f"{r['f2c_p99_us']:>8.0f} {r['compute_p50_us']:>12.0f} {r['log_bytes'] / 2**20:>8.2f} {r['dropped']:>8}"
         )
 
+    print_ablation(ablation, round_s, rounds)
+    low_cpu_goals = print_low_cpu(low_cpu, duration_s)
+
     lock100 = next(r for r in lock if r["rate_hz"] == 100.0)
     goals = []
     for config in dict.fromkeys(r["config"] for r in rows if r["loop"] == "this loop"):
@@ -439,9 +607,13 @@ def main() -> int:
     print("\nGoals (each real-time goal judged for each config, labelled with the policy its rows ran under; "
           "telemetry-to-command not for ',deadlines', whose ticks wait for a deadline set a guard after the "
           "arrivals, by design):\n")
-    for name, value, goal, met in [(*g, g[1] <= g[2]) for g in goals] + [(*g, g[1] >= g[2]) for g in at_least]:
-        print(f"  {'MET ' if met else 'MISS'}  {name:<74} measured {value:.4g}  goal {goal:g}")
+    _print_goals(goals + low_cpu_goals, at_least)
     return 0
+
+
+def _print_goals(at_most: list[tuple[str, float, float]], at_least: list[tuple[str, float, float]]) -> None:
+    for name, value, goal, met in [(*g, g[1] <= g[2]) for g in at_most] + [(*g, g[1] >= g[2]) for g in at_least]:
+        print(f"  {'MET ' if met else 'MISS'}  {name:<74} measured {value:.4g}  goal {goal:g}")
 
 
 if __name__ == "__main__":

@@ -26,6 +26,7 @@ TOML layout (every key optional; one table per group)::
 
     [timing]                            # TimingConfig: rate, lockstep, real time
     rate_hz = 50.0
+    mode = "low-latency"                # or "low-cpu": no spin (battery-powered companion computers)
     sched_policy = "auto"               # SCHED_FIFO when permitted; "fifo" requires it, "other" never
 
     [law]                               # LawConfig
@@ -62,6 +63,7 @@ from autopilot.config.groups import (
     RcMapping,
     SimulatorConfig,
     TimingConfig,
+    TimingMode,
     Turbulence,
     WingLeveller,
 )
@@ -70,5 +72,5 @@ from autopilot.config.toml_text import MOVED_KEYS, config_from_mapping, parse_co
 __all__ = [
     "GROUPS", "MOVED_KEYS", "RATE_MAX_HZ", "RATE_MIN_HZ", "RC_CHANNEL_MAX", "AntiWindup", "FlyConfig", "LawConfig",
     "LinkConfig", "LoggingConfig", "Measurement", "Output", "OutputConfig", "RcChannel", "RcMapping",
-    "SimulatorConfig", "TimingConfig", "Turbulence", "WingLeveller", "config_from_mapping", "parse_config_toml",
+    "SimulatorConfig", "TimingConfig", "TimingMode", "Turbulence", "WingLeveller", "config_from_mapping", "parse_config_toml",
 ]

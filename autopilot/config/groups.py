@@ -44,6 +44,21 @@ class AntiWindup(StrEnum):
     NONE = "none"
 
 
+class TimingMode(StrEnum):
+    """How a real-time loop waits for its deadlines (:mod:`autopilot.timing.deadlines`).
+
+    ``low-latency``: sleep most of the way, then spin on the clock through the
+    spin margin (and, aligned to the telemetry, through its arrival window,
+    ticking as soon as it is in): a core is busy for each spin.
+    ``low-cpu``: no spin and no tick on the telemetry's arrival; the loop
+    sleeps in ``select`` on the link up to each deadline (reading what
+    arrives), for battery-powered companion computers.
+    """
+
+    LOW_LATENCY = "low-latency"
+    LOW_CPU = "low-cpu"
+
+
 class Turbulence(StrEnum):
     """The built-in simulator's turbulence level."""
 
@@ -113,7 +128,7 @@ class TimingConfig:
 
     ``rate_hz`` (10..400) on absolute deadlines, or one tick per simulator
     frame when ``lockstep`` (``lockstep_timeout_s``: how long a frame may be
-    missing before a warning).
+    missing before a warning). ``mode``: :class:`TimingMode`.
 
     Real time (:func:`autopilot.realtime_os.enter_realtime`, for the loop
     thread of a real-time flight only): ``sched_policy`` ``auto`` takes
@@ -124,14 +139,15 @@ class TimingConfig:
     flying, no CPU idles in a state slower to wake than this (machine-wide,
     costs power; off by default).
 
-    The spin margin starts at ``spin_us`` and, with
+    Low-latency mode only (the low-CPU mode never spins):
+    the spin margin starts at ``spin_us`` and, with
     ``spin_adaptive``, follows the measured sleep overshoot
     (:class:`autopilot.timing.SpinMargin`), at most ``spin_max_us`` and a
     fifth of the period. ``align_to_telemetry``: once, after 1.5 s, delay the
     deadline grid to just after the telemetry's arrival phase
     (:class:`autopilot.timing.PhaseAligner`), so a sample waits ~0.1 ms
     plus its scatter for its tick instead of up to a period.
-    ``tick_on_telemetry``: once aligned, the spin before each deadline covers
+    ``tick_on_telemetry`` (low-latency mode only): once aligned, the spin before each deadline covers
     the telemetry's arrival window and reads the link; the tick runs as soon
     as fresh airspeed and pitch are both in, at most that window before its
     deadline, else at the deadline. ``warm_tick_path``: while ticking on
@@ -145,6 +161,7 @@ class TimingConfig:
     rate_hz: float = 50.0
     lockstep: bool = False
     lockstep_timeout_s: float = 2.0
+    mode: TimingMode = TimingMode.LOW_LATENCY
     sched_policy: SchedPolicy = SchedPolicy.AUTO
     sched_priority: int = 50
     lock_memory: bool = True

@@ -29,6 +29,8 @@ from autopilot.timing.spin import SpinMargin
 
 #: The learned spin margin never exceeds this share of the period (:func:`loop_deadlines`).
 SPIN_MAX_PERIOD_SHARE = 0.2
+#: The ``timing.mode`` that never spins (:class:`autopilot.config.TimingMode`).
+LOW_CPU = "low-cpu"
 
 #: A spin stops polling the link this long before the deadline: reading and decoding a datagram takes
 #: 50-150 µs with the caches cold after a sleep (virtual machine), and one started later would make the tick late.
@@ -163,7 +165,11 @@ def loop_deadlines(config: Any, clock: Callable[[], int] = time.monotonic_ns) ->
 
     The learned margin is at most ``spin_max_us`` and a fifth of the period
     (:data:`SPIN_MAX_PERIOD_SHARE`), at least 50 µs (or that cap if lower).
+    In the ``low-cpu`` mode there is no spin and no quiet stretch: the
+    caller's ``sleep`` (``select`` on the link) runs up to the deadline.
     """
+    if config.timing.mode == LOW_CPU:
+        return DeadlineClock(config.timing.period_ns, spin_ns=0, quiet_ns=0, clock=clock)
     spin_ns = round(config.timing.spin_us * 1000)
     margin = None
     if config.timing.spin_adaptive:

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from autopilot.recording import FanoutRecorder, NullRecorder
-from autopilot.runner import let_the_recorder_catch_up
+from autopilot.lockstep_loop import let_the_recorder_catch_up
 
 
 class _Backlog(NullRecorder):

@@ -294,7 +294,7 @@ def test_config_round_trips_through_toml() -> None:
 
 def test_flight_series_is_a_bounded_ring_in_time_order() -> None:
     from autopilot.bridge import TickOutput
-    from autopilot.runner import FlightSeries
+    from autopilot.flight_series import FlightSeries
 
     series = FlightSeries(capacity=5)
     for k in range(8):

@@ -4,7 +4,7 @@ Over real UDP on 127.0.0.1: a datagram left waiting ~50 ms before the read
 reports an age of at least 40 ms (``MavlinkLink.last_read_age_ns``) on a
 ``udpin:`` and a ``udpout:`` link, and the link still answers its peer
 (pymavlink's client bookkeeping survives the ``recvmsg`` read). The
-reconnecting and signing wrappers pass the age on, and ``_Io.drain`` stamps
+reconnecting and signing wrappers pass the age on, and ``LoopLink.drain`` stamps
 each read ``clock() - age``. The waits are the only timing here; the bounds
 checked follow from them (a datagram cannot be younger than the sleep since
 it was sent), not from how fast anything runs.
@@ -22,7 +22,7 @@ from autopilot.bridge import Bridge
 from autopilot.config import FlyConfig
 from autopilot.connection import ReconnectingLink
 from autopilot.link import MavlinkLink
-from autopilot.runner import TOPIC_IN, _Io
+from autopilot.loop_link import TOPIC_IN, LoopLink
 from autopilot.scenario import parse_scenario_toml
 from autopilot.signing import SignedLink
 from hil.mavlink.signing import FrameSigner, SigningConfig
@@ -187,7 +187,7 @@ def test_signed_link_passes_the_age_on(stamps, free_udp_port, peer, vehicle_enco
     assert SignedLink(_AgelessLink(), SigningConfig(KEY), datagrams=True).last_read_age_ns == 0
 
 
-# -- the loop's arrival stamps (_Io.drain) ------------------------------------------------------
+# -- the loop's arrival stamps (LoopLink.drain) ------------------------------------------------------
 
 
 class _Recorder:
@@ -235,7 +235,7 @@ def test_drain_stamps_each_read_now_minus_its_age(paper, vehicle_encoder):
     encoder = vehicle_encoder()
     reads = [(encoder.heartbeat(), 3_000_000), (encoder.hil_state(20_000, 201.0, 0.04), 250_000), (encoder.vfr_hud(201.0), 0)]
     bridge, recorder = _bridge(paper), _Recorder()
-    io = _Io(bridge, _QueuedLink(reads), recorder, lambda: NOW_NS)
+    io = LoopLink(bridge, _QueuedLink(reads), recorder, lambda: NOW_NS)
     assert io.drain() == 3
     assert recorder.raw == [(TOPIC_IN, NOW_NS - age, data) for data, age in reads]
     assert bridge.frame_arrival_mono_ns == NOW_NS - 250_000  # what the bridge itself took as the arrival
@@ -248,7 +248,7 @@ def test_a_read_after_a_tick_never_counts_as_arrived_before_it(paper, vehicle_en
     encoder = vehicle_encoder()
     reads = [(encoder.vfr_hud(201.0), 2_000_000), (encoder.vfr_hud(201.5), 10)]
     recorder = _Recorder()
-    io = _Io(_bridge(paper), _QueuedLink(reads), recorder, lambda: NOW_NS)
+    io = LoopLink(_bridge(paper), _QueuedLink(reads), recorder, lambda: NOW_NS)
     io.floor_ns = NOW_NS - 1_000_000 + 1  # a tick's snapshot was taken 1 ms ago
     assert io.drain() == 2
     assert [t for _, t, _ in recorder.raw] == [NOW_NS - 1_000_000 + 1, NOW_NS - 10]
@@ -257,7 +257,7 @@ def test_a_read_after_a_tick_never_counts_as_arrived_before_it(paper, vehicle_en
 def test_drain_of_a_link_without_ages_stamps_at_the_read(paper, vehicle_encoder):
     frames = [vehicle_encoder().hil_state(20_000, 201.0, 0.04)]
     bridge, recorder = _bridge(paper), _Recorder()
-    assert _Io(bridge, _PlainLink(frames), recorder, lambda: NOW_NS).drain() == 1
+    assert LoopLink(bridge, _PlainLink(frames), recorder, lambda: NOW_NS).drain() == 1
     assert recorder.raw == [(TOPIC_IN, NOW_NS, frames[0])]
     assert bridge.frame_arrival_mono_ns == NOW_NS
 
@@ -266,7 +266,7 @@ def test_drain_over_udp_stamps_the_arrival_not_the_read(stamps, paper, free_udp_
     frame = vehicle_encoder().hil_state(20_000, 201.0, 0.04)
     bridge, recorder = _bridge(paper), _Recorder()
     with MavlinkLink(f"udpin:127.0.0.1:{free_udp_port}") as link:
-        io = _Io(bridge, link, recorder, time.monotonic_ns)
+        io = LoopLink(bridge, link, recorder, time.monotonic_ns)
         before_send = time.monotonic_ns()
         peer.sendto(frame, ("127.0.0.1", free_udp_port))
         time.sleep(WAIT_S)

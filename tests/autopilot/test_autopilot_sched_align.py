@@ -185,14 +185,15 @@ def test_a_failing_rehearsal_stops_the_rehearsals_and_not_the_flight(paper, vehi
 
     from autopilot.bridge import LEVEL_WARNING
     from autopilot.recording import NullRecorder
-    from autopilot.runner import _Io, _TelemetryPacing
+    from autopilot.loop_link import LoopLink
+    from autopilot.realtime_loop import TelemetryPacing
     from autopilot.timing import DeadlineClock
 
     bridge = Bridge(paper.controller, parse_scenario_toml("name = 'hold'\nduration_s = 5.0\n", source="hold"),
                     FlyConfig())
-    io = _Io(bridge, object(), NullRecorder(), time.monotonic_ns)
+    io = LoopLink(bridge, object(), NullRecorder(), time.monotonic_ns)
     notes: list[tuple[int, str]] = []
-    pacing = _TelemetryPacing(io, DeadlineClock(PERIOD), lambda level, message: notes.append((level, message)))
+    pacing = TelemetryPacing(io, DeadlineClock(PERIOD), lambda level, message: notes.append((level, message)))
     vehicle = vehicle_encoder()
     io.recent.extend([vehicle.vfr_hud(201.0), vehicle.attitude(0.04)])
     pacing.warm()
@@ -209,3 +210,23 @@ def test_a_failing_rehearsal_stops_the_rehearsals_and_not_the_flight(paper, vehi
     pacing.warm()
     assert pacing.understudy is None and pacing.rehearsals == 1
     assert len(notes) == 1 and notes[0][0] == LEVEL_WARNING and "chokes on" in notes[0][1]
+
+
+def test_a_low_cpu_flight_ticks_on_its_deadlines_with_one_wake_up_each(paper, list_recorder) -> None:
+    from hil.sim import SimConfig, run_simulator_process
+
+    scenario = parse_scenario_toml("name = 'hold'\nduration_s = 2.5\n", source="hold")
+    config = FlyConfig(timing=TimingConfig(rate_hz=50.0, mode="low-cpu"), link=LinkConfig(heartbeat_wait_s=20.0))
+    with run_simulator_process(SimConfig(turbulence="off", sensor_noise=False)) as sim:
+        bridge = Bridge(paper.controller, scenario, config)
+        with MavlinkLink(sim.connect_url) as link:
+            result = fly(bridge, link, list_recorder, duration_s=scenario.duration_s)
+    assert result.ended == "duration" and result.ticks >= 100
+    timing = [p for _, p in list_recorder.topic("/loop_timing")]
+    assert not any(p["early"] for p in timing)  # no tick on the telemetry's arrival
+    assert all(p["wake_mono_ns"] >= p["deadline_mono_ns"] for p in timing)  # never woke before its deadline
+    events = [p["message"] for _, p in list_recorder.topic("/events") if p["name"] == "realtime"]
+    assert "timing mode low-cpu: no spin, one wake-up per tick at its deadline" in events
+    assert not any(m.startswith("spin margin") for m in events)  # nothing learned: nothing spun
+    engaged = [p for _, p in list_recorder.topic("/command") if p.get("engaged")]
+    assert engaged  # it flew the law, not only the failsafe

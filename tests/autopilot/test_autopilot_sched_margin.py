@@ -228,3 +228,28 @@ def test_deadline_clock_warms_once_before_the_quiet_stretch_and_not_when_there_i
     warmed.clear()
     clock.wait(link_sleep, None, warm)
     assert warmed == []
+
+
+def test_the_low_cpu_mode_sleeps_up_to_each_deadline_and_never_spins(monkeypatch) -> None:
+    fake = _FakeTime([0])
+    monkeypatch.setattr(time, "sleep", lambda seconds: pytest.fail("the low-cpu wait sleeps in the caller's sleep"))
+    clock = loop_deadlines(FlyConfig(timing=TimingConfig(rate_hz=50.0, mode="low-cpu")), fake.clock)
+    assert (clock.spin_ns, clock.quiet_ns, clock.margin) == (0, 0, None)
+    clock.start(fake.clock() + clock.period_ns)
+    for _ in range(20):
+        deadline = clock.deadline_ns
+        reads_before = fake.now_ns
+        asked: list[float] = []
+
+        def sleep(seconds: float) -> None:  # wakes 40 µs late, as a timer does
+            asked.append(seconds)
+            fake.sleep(seconds)
+            fake.now_ns += 40_000
+
+        woke = clock.wait(sleep, None)
+        # one sleep, asked for all the way to the deadline; woke after it; a handful of clock reads, no spin
+        assert len(asked) == 1 and abs(asked[0] * 1e9 - (deadline - reads_before)) < 1_000
+        assert deadline <= woke <= deadline + 41_000
+        assert (fake.now_ns - woke) < 1_000
+        clock.advance()
+        fake.now_ns = clock.deadline_ns - clock.period_ns + 3_000_000  # the tick's work took 3 ms

@@ -18,7 +18,8 @@ from autopilot.bridge import Bridge
 from autopilot.config import FlyConfig
 from autopilot.link import MavlinkLink
 from autopilot.recording import NullRecorder
-from autopilot.runner import FlightResult, StopFlag, fly
+from autopilot.flight_series import FlightResult
+from autopilot.runner import StopFlag, fly
 from design.controller_file import ControllerFile
 
 
