@@ -68,33 +68,32 @@ def needed_messages(config: FlyConfig) -> dict[str, float]:
     return {"VFR_HUD": config.timing.rate_hz, "ATTITUDE": config.timing.rate_hz}
 
 
+def _controller_check(config: FlyConfig) -> tuple[Any, Check]:
+    """The controller file read and its pin checked: ``(controller file or None, the check)``."""
+    if config.controller is None:
+        return None, Check(FAIL, "controller", "none set: a deployment flies a reviewed controller file (controller = ...)")
+    try:
+        controller = read_controller_file(config.controller)
+        verify_controller_pin(controller.sha256, config.controller_sha256, source=config.controller)
+    except (DesignError, ConfigError) as exc:
+        return None, Check(FAIL, "controller", str(exc))
+    pin = "pinned" if config.controller_sha256 else "not pinned (set controller_sha256)"
+    return controller, Check(
+        OK if config.controller_sha256 else WARN,
+        "controller",
+        f"{config.controller}: sha256 {controller.sha256} matches its content, {pin}; "
+        f"{controller.aircraft_name}, {controller.rate_hz:g} Hz",
+    )
+
+
 def check_files(config: FlyConfig, *, passphrase: str | None = None) -> tuple[list[Check], Any]:
     """Validate the config and the files it names; ``(checks, signing config or None)``.
 
     Nothing here opens a link. A check that cannot pass is :data:`FAIL`.
     """
-    checks: list[Check] = []
-    controller = scenario = None
-    if config.controller is None:
-        checks.append(
-            Check(FAIL, "controller", "none set: a deployment flies a reviewed controller file (controller = ...)")
-        )
-    else:
-        try:
-            controller = read_controller_file(config.controller)
-            verify_controller_pin(controller.sha256, config.controller_sha256, source=config.controller)
-            pin = "pinned" if config.controller_sha256 else "not pinned (set controller_sha256)"
-            checks.append(
-                Check(
-                    OK if config.controller_sha256 else WARN,
-                    "controller",
-                    f"{config.controller}: sha256 {controller.sha256} matches its content, {pin}; "
-                    f"{controller.aircraft_name}, {controller.rate_hz:g} Hz",
-                )
-            )
-        except (DesignError, ConfigError) as exc:
-            controller = None
-            checks.append(Check(FAIL, "controller", str(exc)))
+    controller, check = _controller_check(config)
+    checks: list[Check] = [check]
+    scenario = None
     scenario_path = config.scenario or str(default_scenario_path())
     try:
         scenario = read_scenario_file(scenario_path)
@@ -104,7 +103,8 @@ def check_files(config: FlyConfig, *, passphrase: str | None = None) -> tuple[li
     if controller is not None and scenario is not None:
         try:
             Bridge(controller, scenario, config)
-            checks.append(Check(OK, "loop", f"{config.output.kind} output at {config.timing.rate_hz:g} Hz, measurement {config.link.measurement}"))
+            loop = f"{config.output.kind} output at {config.timing.rate_hz:g} Hz, measurement {config.link.measurement}"
+            checks.append(Check(OK, "loop", loop))
         except AutopilotError as exc:
             checks.append(Check(FAIL, "loop", str(exc)))
     signing = None

@@ -72,5 +72,6 @@ from autopilot.config.toml_text import MOVED_KEYS, config_from_mapping, parse_co
 __all__ = [
     "GROUPS", "MOVED_KEYS", "RATE_MAX_HZ", "RATE_MIN_HZ", "RC_CHANNEL_MAX", "AntiWindup", "FlyConfig", "LawConfig",
     "LinkConfig", "LoggingConfig", "Measurement", "Output", "OutputConfig", "RcChannel", "RcMapping",
-    "SimulatorConfig", "TimingConfig", "TimingMode", "Turbulence", "WingLeveller", "config_from_mapping", "parse_config_toml",
+    "SimulatorConfig", "TimingConfig", "TimingMode", "Turbulence", "WingLeveller", "config_from_mapping",
+    "parse_config_toml",
 ]

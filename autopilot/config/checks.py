@@ -19,7 +19,9 @@ def fail(key: str, value: Any, allowed: str) -> ConfigError:
     return ConfigError(f"config {key}: got {value!r}, allowed: {allowed}")
 
 
-def check_number(key: str, value: Any, lo: float | None = None, hi: float | None = None, *, open_lo: bool = False) -> None:
+def check_number(
+    key: str, value: Any, lo: float | None = None, hi: float | None = None, *, open_lo: bool = False
+) -> None:
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
         raise fail(key, value, "a finite number")
     if lo is not None and (value < lo or (open_lo and value == lo)):

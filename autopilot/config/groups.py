@@ -112,7 +112,9 @@ class LinkConfig:
         for key in ("source_component", "target_component", "signing_link_id"):
             check_int(f"link.{key}", getattr(self, key), 0, 255)
         if self.source_system == self.target_system and self.source_component == self.target_component:
-            raise fail("link.source_component", self.source_component, "a (system, component) different from the vehicle's")
+            raise fail(
+                "link.source_component", self.source_component, "a (system, component) different from the vehicle's"
+            )
         set_enum(self, "link", "measurement", Measurement)
         check_number("link.heartbeat_wait_s", self.heartbeat_wait_s, 0.0, 600.0, open_lo=True)
         check_number("link.heartbeat_interval_s", self.heartbeat_interval_s, 0.1, 10.0)
@@ -179,8 +181,10 @@ class TimingConfig:
         check_number("timing.lockstep_timeout_s", self.lockstep_timeout_s, 0.0, 600.0, open_lo=True)
         set_enum(self, "timing", "sched_policy", SchedPolicy)
         check_int("timing.sched_priority", self.sched_priority, 1, 99)
-        check_bools(self, "timing", "lockstep", "lock_memory", "spin_adaptive", "align_to_telemetry", "tick_on_telemetry",
-                     "warm_tick_path")
+        check_bools(
+            self, "timing", "lockstep", "lock_memory", "spin_adaptive", "align_to_telemetry", "tick_on_telemetry",
+            "warm_tick_path",
+        )
         if self.cpu_affinity is not None:
             cpus = self.cpu_affinity
             if (
