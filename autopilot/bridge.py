@@ -39,7 +39,6 @@ from __future__ import annotations
 
 import math
 import operator
-from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -958,32 +957,6 @@ class Bridge:
             telemetry_arrival_mono_ns=None,
             messages=messages,
         )
-
-    def understudy(self) -> Bridge:
-        """A bridge of the same controller, scenario and config that flies nothing: for :meth:`rehearse`."""
-        return Bridge(self.controller, self.scenario, self.config)
-
-    def rehearse(self, datagrams: Sequence[bytes], mono_ns: int, flight_time_s: float) -> None:
-        """Run a tick's code on this bridge, on ``datagrams`` arriving at ``mono_ns``, and forget what it made.
-
-        For an :meth:`understudy` only: the real-time runner calls it before
-        the quiet stretch of a wait, with the datagrams the real bridge read
-        last, so that the code between a measurement's arrival and its
-        command (reading it, the health check, the law's output, the
-        encoding) is in the processor's caches when the next one comes;
-        after a sleep it runs several times slower. Nothing it makes is sent
-        or logged; the vehicle counts as heard at ``mono_ns``, so the tick
-        takes the engaged path as the real one does.
-        """
-        self._vehicle_heartbeat_stamp_ns = self._stamp(mono_ns)
-        for data in datagrams:
-            self.on_packet(data, mono_ns)
-        self.prepare_tick(flight_time_s)
-        self.tick_command(mono_ns, flight_time_s)
-        self._unfinished = None
-        self._pending.clear()
-        self._messages.clear()
-        self._pending_acks.clear()
 
     def take_records(self) -> list[tuple[str, int, dict[str, Any]]]:
         """Records accumulated by :meth:`on_packet` since the last tick (e.g. while waiting to start)."""

@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import math
 import signal
-from collections import deque
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from typing import Any
@@ -29,8 +28,6 @@ from autopilot.recording import Recorder
 TOPIC_IN = "/mavlink/in"
 TOPIC_OUT = "/mavlink/out"
 TOPIC_TIMING = "/loop_timing"
-#: How many of the last datagrams read a rehearsal (``warm_tick_path``) runs the tick's code on: one sample's.
-REHEARSAL_DATAGRAMS = 2
 _MAX_READS_PER_DRAIN = 2000
 _NS_PER_S = 1_000_000_000
 
@@ -75,7 +72,7 @@ def _hello_encoder(bridge: Bridge) -> Any:
 class LoopLink:
     """The link, the recorder and the bridge, wired together for one flight."""
 
-    __slots__ = ("bridge", "link", "recorder", "clock", "reads", "aged", "floor_ns", "recent", "collector")
+    __slots__ = ("bridge", "link", "recorder", "clock", "reads", "aged", "floor_ns", "collector")
 
     def __init__(self, bridge: Bridge, link: Any, recorder: Recorder, clock: Callable[[], int]) -> None:
         self.bridge, self.link, self.recorder, self.clock = bridge, link, recorder, clock
@@ -85,8 +82,6 @@ class LoopLink:
         #: No arrival is stamped before this (just after the last tick's snapshot): a packet read after a
         #: tick counts as arrived after it, so replay feeds it to the next tick, as the flight did.
         self.floor_ns = 0
-        #: The last datagrams read, for a rehearsal of the tick's code (``warm_tick_path``).
-        self.recent: deque[bytes] = deque(maxlen=REHEARSAL_DATAGRAMS)
         #: Python's garbage collection, between ticks (entered by :func:`fly` for the flight's loop).
         self.collector = SlackCollector()
 
@@ -108,7 +103,6 @@ class LoopLink:
         self.recorder.record_raw(TOPIC_IN, arrival, data)
         self.bridge.on_packet(data, arrival)
         self.reads += 1
-        self.recent.append(data)
         return True
 
     def sleep(self, timeout_s: float) -> None:

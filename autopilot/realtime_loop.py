@@ -30,9 +30,7 @@ class TelemetryPacing:
     Once aligned, the spin covers the arrival window and, with
     ``tick_on_telemetry``, :meth:`poll` ends the wait as soon as fresh
     airspeed and pitch that came in this tick's window are in. Re-alignment
-    turns that off until the new phase is known. While ticks run on their
-    telemetry, with ``warm_tick_path``, :meth:`warm` rehearses the tick's
-    code on an understudy bridge before the spin (:meth:`Bridge.rehearse`).
+    turns that off until the new phase is known.
     """
 
     def __init__(self, io: LoopLink, deadlines: Any, note: Callable[[int, str], None]) -> None:
@@ -43,31 +41,12 @@ class TelemetryPacing:
         self.used_arrival: int | None = None
         self.window_start = 0
         self.fresh: int | None = None  # the arrival that let the tick run early (poll), else None
-        self.flight_time_s = 0.0
         #: The low-CPU mode never spins: aligned, only the grid moves (no arrival window, no early ticks).
         self.spins = self.config.timing.mode != TimingMode.LOW_CPU
-        warming = self.spins and self.config.timing.tick_on_telemetry and self.config.timing.warm_tick_path
-        self.understudy = io.bridge.understudy() if warming else None
-        self.rehearsals = 0
 
-    def begin(self, deadline_ns: int, flight_time_s: float) -> None:
+    def begin(self, deadline_ns: int) -> None:
         self.window_start = deadline_ns - self.deadlines.window_ns - self.deadlines.spin_ns
         self.fresh = None
-        self.flight_time_s = flight_time_s
-
-    def warm(self) -> None:
-        """Before the spin: the tick's code once on the last datagrams, on the understudy (ticking on telemetry).
-
-        A rehearsal only warms caches: one that fails stops the rehearsals, with a warning, and the flight goes on.
-        """
-        if self.early_ok and self.understudy is not None and self.io.recent:
-            try:
-                self.understudy.rehearse(tuple(self.io.recent), self.io.clock(), self.flight_time_s)
-            except Exception as exc:  # noqa: BLE001 - whatever it was, the real bridge flies on without rehearsals
-                self.understudy = None
-                self.note(LEVEL_WARNING, f"rehearsals of the tick's code stopped (warm_tick_path): {exc!r}")
-                return
-            self.rehearsals += 1
 
     def poll(self) -> bool:
         """One read; whether the tick may run now.
@@ -135,9 +114,6 @@ def realtime_loop(
         if cfg.timing.mode == TimingMode.LOW_CPU:
             note(LEVEL_INFO, "timing mode low-cpu: no spin, one wake-up per tick at its deadline")
         _tick_on_deadlines(io, series, state, deadlines, pacing, round(duration_s * _NS_PER_S), stop, on_tick)
-        if pacing is not None and pacing.understudy is not None:
-            note(LEVEL_INFO, f"rehearsed the tick's code before {pacing.rehearsals} of {state['ticks']} spins "
-                             "(warm_tick_path; from the alignment on)")
         if deadlines.margin is not None:
             note(LEVEL_INFO, deadlines.margin.describe())
     finally:
@@ -166,7 +142,6 @@ def _tick_on_deadlines(
     # receive stamp says when it came) and is read right after the wake, before the tick's snapshot.
     sleep = time.sleep if low_cpu else io.sleep
     poll = None if low_cpu else read_only if pacing is None else pacing.poll
-    warm = None if pacing is None or pacing.understudy is None else pacing.warm
     while not stop:
         offset_ns = deadlines.index * deadlines.period_ns
         if offset_ns > duration_ns:
@@ -175,8 +150,8 @@ def _tick_on_deadlines(
         flight_time_s = offset_ns / 1e9
         bridge.prepare_tick(flight_time_s)
         if pacing is not None:
-            pacing.begin(deadline, flight_time_s)
-        wake = deadlines.wait(sleep, poll, warm)
+            pacing.begin(deadline)
+        wake = deadlines.wait(sleep, poll)
         io.drain()
         tick_ns = clock()
         io.floor_ns = tick_ns + 1

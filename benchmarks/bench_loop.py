@@ -338,7 +338,6 @@ def run_lockstep(controller, controller_text: str, rate_hz: float, flight_s: flo
 #: at 100 Hz. Name -> (TimingConfig keys, pin the simulator, Python's collector between ticks).
 ABLATION: dict[str, tuple[dict, bool, bool]] = {
     "all on": ({}, True, True),
-    "-rehearsal": ({"warm_tick_path": False}, True, True),
     "-tick_on_telem": ({"tick_on_telemetry": False}, True, True),
     "-spin margin": ({"spin_us": 0.0, "spin_adaptive": False}, True, True),
     "-gc collector": ({}, True, False),
@@ -387,7 +386,6 @@ def _ablation_samples(controller, rate_hz: float, duration_s: float, timing: dic
     steady = result.aligned_at_tick or 0
     early = np.asarray(s.early, dtype=bool)
     cpu_s, wall_s = tick_cpu.cpu_and_wall_s()
-    rehearsed = sum(int(m.group(1)) for e in s.events if (m := re.match(r"rehearsed the tick's code before (\d+)", e[3])))
     return {
         "lateness_us": np.asarray(s.lateness_us)[~early],
         "t2c_us": np.asarray(s.telemetry_to_command_us)[steady:],
@@ -396,7 +394,6 @@ def _ablation_samples(controller, rate_hz: float, duration_s: float, timing: dic
         "overruns": result.overruns,
         "cpu_s": cpu_s,
         "wall_s": wall_s,
-        "rehearsals": rehearsed,
         "policy": tick_cpu.policy,
         "steal_pct": tick_cpu.steal_pct(),
     }
@@ -426,7 +423,6 @@ def run_ablation(controller, rate_hz: float, round_s: float, rounds: int) -> lis
             "overruns": sum(r["overruns"] for r in runs),
             "cpu_per_tick_us": 1e6 * sum(r["cpu_s"] for r in runs) / max(ticks - len(runs), 1),
             "cpu_pct": 100.0 * sum(r["cpu_s"] for r in runs) / sum(r["wall_s"] for r in runs),
-            "rehearsals": sum(r["rehearsals"] for r in runs),
             "policy": "/".join(sorted({r["policy"] for r in runs})),
             "steal_pct": float(np.mean([r["steal_pct"] for r in runs])),
         })
@@ -438,13 +434,13 @@ def print_ablation(rows: list[dict], round_s: float, rounds: int) -> None:
     print(f"\nAblation at {rows[0]['rate_hz']:g} Hz, the same run: each latency mechanism off alone, {rounds} rounds "
           f"of {round_s:g} s per config, interleaved (rows pool their rounds):\n")
     head = (f"{'config':<15} {'policy':<8} {'ticks':>6} {'t2c p50':>8} {'t2c p99':>8} {'late p50':>9} {'p99':>7} "
-            f"{'early %':>7} {'overruns':>8} {'cpu/tick':>9} {'cpu %':>6} {'rehearsals':>10} {'steal %':>7}")
+            f"{'early %':>7} {'overruns':>8} {'cpu/tick':>9} {'cpu %':>6} {'steal %':>7}")
     print(head)
     print("-" * len(head))
     for r in rows:
         print(f"{r['name']:<15} {r['policy']:<8} {r['ticks']:>6} {r['t2c_p50_us']:>8.0f} {r['t2c_p99_us']:>8.0f} "
               f"{r['late_p50_us']:>9.1f} {r['late_p99_us']:>7.1f} {r['early_pct']:>7.1f} {r['overruns']:>8} "
-              f"{r['cpu_per_tick_us']:>9.1f} {r['cpu_pct']:>6.2f} {r['rehearsals']:>10} {r['steal_pct']:>7.2f}")
+              f"{r['cpu_per_tick_us']:>9.1f} {r['cpu_pct']:>6.2f} {r['steal_pct']:>7.2f}")
     print("(µs; t2c from the last alignment on, lateness over the ticks that waited for their deadline; "
           "each '-' row is 'all on' with that one mechanism off)\n")
     base = rows[0]

@@ -67,11 +67,30 @@ from autopilot.config.groups import (
     Turbulence,
     WingLeveller,
 )
-from autopilot.config.toml_text import MOVED_KEYS, config_from_mapping, parse_config_toml
+from autopilot.config.toml_text import MOVED_KEYS, REMOVED_KEYS, config_from_mapping, parse_config_toml
 
 __all__ = [
-    "GROUPS", "MOVED_KEYS", "RATE_MAX_HZ", "RATE_MIN_HZ", "RC_CHANNEL_MAX", "AntiWindup", "FlyConfig", "LawConfig",
-    "LinkConfig", "LoggingConfig", "Measurement", "Output", "OutputConfig", "RcChannel", "RcMapping",
-    "SimulatorConfig", "TimingConfig", "TimingMode", "Turbulence", "WingLeveller", "config_from_mapping",
+    "GROUPS",
+    "MOVED_KEYS",
+    "RATE_MAX_HZ",
+    "RATE_MIN_HZ",
+    "RC_CHANNEL_MAX",
+    "REMOVED_KEYS",
+    "AntiWindup",
+    "FlyConfig",
+    "LawConfig",
+    "LinkConfig",
+    "LoggingConfig",
+    "Measurement",
+    "Output",
+    "OutputConfig",
+    "RcChannel",
+    "RcMapping",
+    "SimulatorConfig",
+    "TimingConfig",
+    "TimingMode",
+    "Turbulence",
+    "WingLeveller",
+    "config_from_mapping",
     "parse_config_toml",
 ]

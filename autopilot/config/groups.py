@@ -152,12 +152,7 @@ class TimingConfig:
     ``tick_on_telemetry`` (low-latency mode only): once aligned, the spin before each deadline covers
     the telemetry's arrival window and reads the link; the tick runs as soon
     as fresh airspeed and pitch are both in, at most that window before its
-    deadline, else at the deadline. ``warm_tick_path``: while ticking on
-    telemetry, before the quiet stretch of each wait, a rehearsal bridge that
-    flies nothing runs the tick's code on the last datagrams
-    (:meth:`autopilot.bridge.Bridge.rehearse`; nothing it makes is sent or
-    logged), so that the processor's caches hold that code when the
-    measurement arrives.
+    deadline, else at the deadline.
     """
 
     rate_hz: float = 50.0
@@ -174,7 +169,6 @@ class TimingConfig:
     spin_max_us: float = 300.0
     align_to_telemetry: bool = True
     tick_on_telemetry: bool = True
-    warm_tick_path: bool = True
 
     def __post_init__(self) -> None:
         check_number("timing.rate_hz", self.rate_hz, RATE_MIN_HZ, RATE_MAX_HZ)
@@ -182,8 +176,7 @@ class TimingConfig:
         set_enum(self, "timing", "sched_policy", SchedPolicy)
         check_int("timing.sched_priority", self.sched_priority, 1, 99)
         check_bools(
-            self, "timing", "lockstep", "lock_memory", "spin_adaptive", "align_to_telemetry", "tick_on_telemetry",
-            "warm_tick_path",
+            self, "timing", "lockstep", "lock_memory", "spin_adaptive", "align_to_telemetry", "tick_on_telemetry"
         )
         if self.cpu_affinity is not None:
             cpus = self.cpu_affinity

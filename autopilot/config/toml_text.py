@@ -29,7 +29,6 @@ MOVED_KEYS: dict[str, str] = {
     **{k: f"timing.{k}" for k in (
         "rate_hz", "lockstep", "lockstep_timeout_s", "sched_policy", "sched_priority", "lock_memory", "cpu_affinity",
         "cpu_dma_latency_us", "spin_us", "spin_adaptive", "spin_max_us", "align_to_telemetry", "tick_on_telemetry",
-        "warm_tick_path",
     )},
     "anti_windup": "law.anti_windup",
     "anti_windup_gain": "law.anti_windup_gain",
@@ -44,6 +43,11 @@ MOVED_KEYS: dict[str, str] = {
     "sim_seed": "simulator.seed",
     "sched_fifo": "timing.sched_policy",
 }
+#: Keys whose option is gone, and why; a run log that has one is read without it.
+REMOVED_KEYS: dict[str, str] = {
+    "warm_tick_path": "the rehearsal of the tick's code before each spin is gone: side by side it did not cut "
+    "telemetry-to-command p99 by the 20 % it had to (benchmarks/bench_loop.py, ablation)",
+}
 
 
 def _unknown(source: str, path: str, key: str, known: list[str]) -> ConfigError:
@@ -51,6 +55,10 @@ def _unknown(source: str, path: str, key: str, known: list[str]) -> ConfigError:
     near = difflib.get_close_matches(key, known, n=1, cutoff=0.6)
     hint = f"; did you mean {near[0]!r}?" if near else ""
     return ConfigError(f"{source}: unknown key {where!r}{hint} (known here: {', '.join(sorted(known))})")
+
+
+def _removed(source: str, path: str) -> ConfigError:
+    return ConfigError(f"{source}: key {path!r} is no longer an option: {REMOVED_KEYS[path.rpartition('.')[2]]}")
 
 
 def _moved(source: str, key: str, value: Any) -> ConfigError:
@@ -70,6 +78,8 @@ def _merge(base: Any, data: Any, path: str, source: str) -> Any:
     values: dict[str, Any] = {}
     for key, value in data.items():
         if key not in known:
+            if key in REMOVED_KEYS and path in ("", "timing"):
+                raise _removed(source, f"{path}.{key}" if path else key)
             raise _unknown(source, path, key, known)
         current = getattr(base, key)
         here = f"{path}.{key}" if path else key
@@ -83,11 +93,16 @@ def _is_new_output(key: str, value: Any) -> bool:
 
 
 def _regroup(data: Mapping[str, Any]) -> dict[str, Any]:
-    """A run log's flat ``config.toml`` mapping rearranged into the groups (``sched_fifo = true`` is ``fifo``)."""
+    """A run log's ``config.toml`` mapping rearranged into the groups (``sched_fifo = true`` is ``fifo``; the
+    keys of removed options, :data:`REMOVED_KEYS`, left out)."""
     grouped: dict[str, Any] = {}
     fifo = data.get("sched_fifo") is True
     for key, value in data.items():
-        if _is_new_output(key, value):
+        if key in REMOVED_KEYS:
+            continue
+        if key == "timing" and isinstance(value, Mapping):
+            grouped[key] = {k: v for k, v in value.items() if k not in REMOVED_KEYS}
+        elif _is_new_output(key, value):
             grouped.setdefault("output", {}).update(value)
         elif key not in MOVED_KEYS:
             grouped[key] = value

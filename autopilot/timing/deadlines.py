@@ -104,14 +104,12 @@ class DeadlineClock:
         self,
         sleep: Callable[[float], None],
         poll: Callable[[], bool] | None = None,
-        warm: Callable[[], None] | None = None,
     ) -> int:
         """Wait for the current deadline; return the wake-up instant.
 
         ``sleep(seconds)`` is called while more than ``quiet_ns + spin_ns``
         (plus ``window_ns``) remain (it may return early, e.g. when a packet
-        arrives); then ``warm()`` (if given, and the spin is still ahead) and
-        ``time.sleep`` to that spin start (its overshoot is
+        arrives); then ``time.sleep`` to that spin start (its overshoot is
         reported to the margin); the last stretch spins. While spinning,
         ``poll()`` (if given) is called until ``poll_stop_ns`` before
         the deadline: it reads at most one packet, and when it returns True
@@ -124,9 +122,6 @@ class DeadlineClock:
         busy_ns = self.quiet_ns + spin_ns
         while deadline - now > busy_ns:
             sleep((deadline - now - busy_ns) / 1e9)
-            now = clock()
-        if warm is not None and deadline - now > spin_ns:
-            warm()
             now = clock()
         if deadline - now > spin_ns:
             time.sleep((deadline - now - spin_ns) / 1e9)

@@ -380,24 +380,3 @@ def test_measurements_read_from_their_fields_are_the_message_path(paper, vehicle
     assert fields.counters.other_system == 120 and fields.counters.rejected
     assert fields.counters.engages >= 2  # engaged, failed safe on the bad airspeed, engaged again
     assert len(read_by_fields) == 3 * (120 - 12)  # the vehicle's measurements took the field path, but for k % 10 == 5
-
-
-def test_an_understudy_rehearses_the_engaged_tick_and_keeps_nothing(paper, vehicle_encoder) -> None:
-    # warm_tick_path: before each spin the runner runs the tick's code on an understudy, on the last datagrams.
-    # It must take the engaged path (the code the real tick runs), leave no records or packets behind, and
-    # change nothing the real bridge flies.
-    real, vehicle = _realtime(paper, vehicle_encoder)
-    twin = Bridge(paper.controller, _scenario(), FlyConfig())
-    understudy = real.understudy()
-    assert understudy is not real and understudy.config is real.config
-    for k in range(60):
-        t = k * PERIOD_NS + 100
-        for bridge in (real, twin):
-            _feed(bridge, vehicle, t - 50, airspeed=201.0 + 0.02 * k, heartbeat=(k % 25 == 0))
-        datagrams = (vehicle.vfr_hud(205.0), vehicle.attitude(0.05, k))
-        understudy.rehearse(datagrams, t - 40, k * 0.02)
-        assert understudy.engaged  # no heartbeat in its datagrams: the vehicle counts as heard
-        assert understudy.take_records() == []
-        a, b = real.tick(t, k * 0.02), twin.tick(t, k * 0.02)
-        assert (a.packets, a.records) == (b.packets, b.records)
-    assert understudy.counters.engages == 1 and understudy.counters.messages == 120

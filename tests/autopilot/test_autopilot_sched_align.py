@@ -113,16 +113,10 @@ def test_a_real_time_flight_aligns_its_grid_when_asked(paper, list_recorder, ali
         assert result.aligned_at_tick >= 50 + 25  # 1 s to settle, then 25 new samples
     else:
         assert aligned == [] and result.aligned_at_tick is None and result.alignments == 0
-    rehearsed = [m for m in events if m.startswith("rehearsed the tick's code")]
-    assert len(rehearsed) == (1 if align and on_telemetry else 0)  # warm_tick_path (default) needs both
     loop = [p["message"] for _, p in list_recorder.topic("/events") if p["name"] == "loop"]
     assert len(loop) == 1 and loop[0].startswith("garbage collection between ticks")
     if align and on_telemetry:
         assert early, f"no tick ran on its telemetry's arrival: {events}"
-        # the understudy rehearses only before the spins of the aligned grid; a wait whose link sleep overran into
-        # the spin has no time for it (SCHED_OTHER here), so how many is the host's: the unit tests pin the rest
-        count, of = (int(v) for v in rehearsed[0].split(" before ")[1].split(" spins")[0].split(" of "))
-        assert of == result.ticks and count <= result.ticks - (50 + 25), events  # none before the first alignment
         assert min(p["tick"] for p in early) >= 50 + 25  # never before the grid is aligned
         for p in early:  # before its deadline, after the telemetry that completed its input
             assert p["wake_mono_ns"] < p["deadline_mono_ns"] and p["lateness_us"] >= 0.0
@@ -178,38 +172,6 @@ def test_without_realign_after_the_alignment_is_once():
     assert aligner.alignments == 1 and not aligner.realigning
     with pytest.raises(AutopilotError, match="realign_after"):
         PhaseAligner(PERIOD, settle_ticks=0, samples=16, realign_after=0)
-
-
-def test_a_failing_rehearsal_stops_the_rehearsals_and_not_the_flight(paper, vehicle_encoder) -> None:
-    import time
-
-    from autopilot.bridge import LEVEL_WARNING
-    from autopilot.recording import NullRecorder
-    from autopilot.loop_link import LoopLink
-    from autopilot.realtime_loop import TelemetryPacing
-    from autopilot.timing import DeadlineClock
-
-    bridge = Bridge(paper.controller, parse_scenario_toml("name = 'hold'\nduration_s = 5.0\n", source="hold"),
-                    FlyConfig())
-    io = LoopLink(bridge, object(), NullRecorder(), time.monotonic_ns)
-    notes: list[tuple[int, str]] = []
-    pacing = TelemetryPacing(io, DeadlineClock(PERIOD), lambda level, message: notes.append((level, message)))
-    vehicle = vehicle_encoder()
-    io.recent.extend([vehicle.vfr_hud(201.0), vehicle.attitude(0.04)])
-    pacing.warm()
-    assert pacing.rehearsals == 0  # not before ticks may run on their telemetry (aligned)
-    pacing.early_ok = True
-    pacing.warm()
-    assert pacing.rehearsals == 1 and notes == []
-
-    def fails(*args: object) -> None:
-        raise ValueError("a datagram the understudy chokes on")
-
-    pacing.understudy.rehearse = fails
-    pacing.warm()
-    pacing.warm()
-    assert pacing.understudy is None and pacing.rehearsals == 1
-    assert len(notes) == 1 and notes[0][0] == LEVEL_WARNING and "chokes on" in notes[0][1]
 
 
 def test_a_low_cpu_flight_ticks_on_its_deadlines_with_one_wake_up_each(paper, list_recorder) -> None:

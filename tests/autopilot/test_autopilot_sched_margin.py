@@ -205,31 +205,6 @@ def test_deadline_clock_polls_through_the_spin_and_its_window_and_may_end_early(
     assert polled and max(polled) < deadline - POLL_STOP_NS
 
 
-def test_deadline_clock_warms_once_before_the_quiet_stretch_and_not_when_there_is_no_time(monkeypatch) -> None:
-    fake = _FakeTime([0])
-    monkeypatch.setattr(time, "sleep", fake.sleep)
-    clock = DeadlineClock(10_000_000, spin_ns=100_000, quiet_ns=300_000, clock=fake.clock)
-    clock.start(fake.clock() + 10_000_000)
-    deadline = clock.deadline_ns
-    warmed: list[int] = []
-
-    def link_sleep(seconds: float) -> None:
-        fake.now_ns += math.ceil(seconds * 1e9)
-
-    def warm() -> None:  # the rehearsal takes 150 µs
-        warmed.append(fake.now_ns)
-        fake.now_ns += 150_000
-
-    assert clock.wait(link_sleep, None, warm) >= deadline
-    # once, where the link sleep ends (quiet plus spin before the deadline); the spin still starts on time
-    assert len(warmed) == 1 and deadline - 400_000 <= warmed[0] <= deadline - 399_000
-    clock.advance()
-    fake.now_ns = clock.deadline_ns - 50_000  # already inside the spin: no time to rehearse
-    warmed.clear()
-    clock.wait(link_sleep, None, warm)
-    assert warmed == []
-
-
 def test_the_low_cpu_mode_sleeps_up_to_each_deadline_and_never_spins(monkeypatch) -> None:
     fake = _FakeTime([0])
     monkeypatch.setattr(time, "sleep", lambda seconds: pytest.fail("the low-cpu wait sleeps in the caller's sleep"))

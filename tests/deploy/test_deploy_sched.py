@@ -106,3 +106,11 @@ def _check_as_unprivileged(repo_root: Path, folder: Path) -> None:
     assert lines["realtime"].split()[0] == FAIL
     assert 'sched_policy = "fifo": SCHED_FIFO 50 not permitted' in lines["realtime"]
     assert "LimitRTPRIO=50" in lines["realtime"]
+
+
+def test_the_shipped_config_picks_the_low_cpu_mode_and_says_why(repo_root) -> None:
+    text = (repo_root / "autopilot/deploy/companion.toml").read_text(encoding="utf-8")
+    config = config_from_mapping(tomllib.loads(text), source="companion.toml")
+    assert config.timing.mode == "low-cpu"
+    comment = text[text.index("[timing]"): text.index('mode = "low-cpu"')]
+    assert "battery" in comment and "low-latency" in comment  # which mode, and why not the other
