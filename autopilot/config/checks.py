@@ -1,7 +1,10 @@
 """The checks every config group runs at construction, and the one error shape they raise.
 
-``config KEY: got VALUE, allowed: WHAT`` (:class:`~autopilot.errors.ConfigError`),
-``KEY`` being the key's path in the file (``timing.rate_hz``).
+A :class:`~autopilot.errors.ConfigFileError` (a ``ConfigError`` and a
+:class:`design.errors.FileError`, the shape of every file a user writes):
+``config: KEY: got VALUE; allowed: WHAT``, ``KEY`` being the key's path in the
+file (``timing.rate_hz``). Read from a file, the file's name replaces
+``config`` (:mod:`autopilot.config.toml_text`).
 """
 
 from __future__ import annotations
@@ -10,13 +13,17 @@ import math
 from enum import StrEnum
 from typing import Any, TypeVar
 
-from autopilot.errors import ConfigError
+from autopilot.errors import ConfigFileError
 
 _Enum = TypeVar("_Enum", bound=StrEnum)
 
 
-def fail(key: str, value: Any, allowed: str) -> ConfigError:
-    return ConfigError(f"config {key}: got {value!r}, allowed: {allowed}")
+#: The file name of a config built in code (a file's own name replaces it when one is read).
+SOURCE = "config"
+
+
+def fail(key: str, value: Any, allowed: str) -> ConfigFileError:
+    return ConfigFileError(SOURCE, key, value, allowed)
 
 
 def check_number(

@@ -1,7 +1,10 @@
 """A :class:`~autopilot.config.groups.FlyConfig` from TOML text (written back by ``FlyConfig.to_toml``).
 
 One table per group (``[link]``, ``[timing]``, ...; see :mod:`autopilot.config`).
-Unknown keys are refused with the nearest known key suggested. A key of the
+Unknown keys are refused with the nearest known key suggested
+(:func:`design.files.unknown_key`); every refusal is a
+:class:`~autopilot.errors.ConfigFileError` (file, key path, value, what is
+allowed), the shape of every file a user writes (:mod:`design.files`). A key of the
 old flat layout (``rate_hz`` at the top, ``sched_fifo``) in a user's file is
 refused naming where it lives now; the ``config.toml`` of a run log written
 before the groups (``legacy=True``, :meth:`autopilot.bridge.Bridge.from_texts`)
@@ -10,14 +13,14 @@ is read by moving each old key to its place.
 
 from __future__ import annotations
 
-import difflib
-import tomllib
 from collections.abc import Mapping
 from dataclasses import fields, replace
 from typing import Any
 
+from autopilot.config import checks
 from autopilot.config.groups import FlyConfig, is_group
-from autopilot.errors import ConfigError
+from autopilot.errors import ConfigFileError
+from design.files import parse_toml, unknown_key
 
 #: The flat keys of the layout before the groups, and where each lives now (``group.key``).
 MOVED_KEYS: dict[str, str] = {
@@ -50,41 +53,43 @@ REMOVED_KEYS: dict[str, str] = {
 }
 
 
-def _unknown(source: str, path: str, key: str, known: list[str]) -> ConfigError:
-    where = f"{path}.{key}" if path else key
-    near = difflib.get_close_matches(key, known, n=1, cutoff=0.6)
-    hint = f"; did you mean {near[0]!r}?" if near else ""
-    return ConfigError(f"{source}: unknown key {where!r}{hint} (known here: {', '.join(sorted(known))})")
+def _removed(source: str, path: str, value: Any) -> ConfigFileError:
+    why = REMOVED_KEYS[path.rpartition(".")[2]]
+    return ConfigFileError(source, path, value, "", problem=f"no longer an option: {why}")
 
 
-def _removed(source: str, path: str) -> ConfigError:
-    return ConfigError(f"{source}: key {path!r} is no longer an option: {REMOVED_KEYS[path.rpartition('.')[2]]}")
-
-
-def _moved(source: str, key: str, value: Any) -> ConfigError:
+def _moved(source: str, key: str, value: Any) -> ConfigFileError:
     new = MOVED_KEYS[key]
     group, _, name = new.partition(".")
     if key == "sched_fifo":
-        return ConfigError(f"{source}: key 'sched_fifo' is gone; write [timing] sched_policy = \"fifo\" instead")
+        return ConfigFileError(source, key, value, '[timing] sched_policy = "fifo"', problem="gone")
     what = f"[{new}] table" if isinstance(value, Mapping) else f"[{group}] {name}"
-    return ConfigError(f"{source}: key {key!r} moved: write it as {what} ({new})")
+    return ConfigFileError(source, key, value, new, problem=f"moved: write it as {what}")
+
+
+def _in_file(source: str, exc: ConfigFileError) -> ConfigFileError:
+    """A construction check's error, said of the file ``source``."""
+    return ConfigFileError(source, exc.key, exc.value, exc.allowed, problem=exc.problem, suggestion=exc.suggestion)
 
 
 def _merge(base: Any, data: Any, path: str, source: str) -> Any:
     """``base`` (a config dataclass) with the values of the table ``data`` replacing its own, checked."""
     if not isinstance(data, Mapping):
-        raise ConfigError(f"config {path}: got {data!r}, allowed: a table")
+        raise ConfigFileError(source, path, data, "a table")
     known = [f.name for f in fields(base)]
     values: dict[str, Any] = {}
     for key, value in data.items():
+        here = f"{path}.{key}" if path else key
         if key not in known:
             if key in REMOVED_KEYS and path in ("", "timing"):
-                raise _removed(source, f"{path}.{key}" if path else key)
-            raise _unknown(source, path, key, known)
+                raise _removed(source, here, value)
+            raise unknown_key(source, here, value, known, error=ConfigFileError)
         current = getattr(base, key)
-        here = f"{path}.{key}" if path else key
         values[key] = _merge(current, value, here, source) if is_group(current) else value
-    return replace(base, **values)
+    try:
+        return replace(base, **values)
+    except ConfigFileError as exc:
+        raise (exc if source == checks.SOURCE else _in_file(source, exc)) from None
 
 
 def _is_new_output(key: str, value: Any) -> bool:
@@ -135,8 +140,5 @@ def parse_config_toml(
     text: str, *, base: FlyConfig | None = None, source: str = "<config>", legacy: bool = False
 ) -> FlyConfig:
     """Parse the TOML text of a ``--config`` file (or, ``legacy``, a run log's ``config.toml`` of any age)."""
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{source}: not valid TOML: {exc}") from exc
+    data = parse_toml(text, source=source, error=ConfigFileError)
     return config_from_mapping(data, base=base, source=source, legacy=legacy)

@@ -36,7 +36,7 @@ def _args(*argv: str) -> argparse.Namespace:
         ("[timing]\nlockstep = 'yes'", "lockstep"),
         # Typos and misplaced tables are refused with the nearest key, not flown on defaults.
         ("[output.rc.elevator]\nchanel = 2", "did you mean 'channel'"),
-        ("[simulator.actuator]\nlags = true", "unknown key 'simulator.actuator'"),
+        ("[simulator.actuator]\nlags = true", "simulator.actuator: unknown key"),
         ("[timming]\nrate_hz = 50.0", "did you mean 'timing'"),
         # A key of the old flat layout names its new place.
         ("rate_hz = 50.0", r"moved: write it as \[timing\] rate_hz"),
