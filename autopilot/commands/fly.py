@@ -95,6 +95,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--sched-fifo", dest="sched_fifo", action="store_true", default=None,
         help='the loop thread requires SCHED_FIFO, refusing to fly without it (= [timing] sched_policy = "fifo")',
     )
+    _add_simulator_arguments(parser)
+    parser.add_argument("--quiet", action="store_true", help="no live progress line")
+    parser.add_argument(
+        "--allow-remote", dest="allow_remote", action="store_true", default=None,
+        help="permit a listening --connect (udpin:/tcpin:) on a non-loopback address (a warning is printed)",
+    )
+    add_signing_arguments(parser)
+
+
+def _add_simulator_arguments(parser: argparse.ArgumentParser) -> None:
+    """The built-in simulator's own flags (its [simulator] config keys)."""
     parser.add_argument(
         "--sim-turbulence",
         dest="sim_turbulence",
@@ -109,12 +120,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="built-in simulator only: sensor noise and bias on (default off)",
     )
     parser.add_argument("--sim-seed", dest="sim_seed", type=int, metavar="N", help="built-in simulator only: random seed (0)")
-    parser.add_argument("--quiet", action="store_true", help="no live progress line")
-    parser.add_argument(
-        "--allow-remote", dest="allow_remote", action="store_true", default=None,
-        help="permit a listening --connect (udpin:/tcpin:) on a non-loopback address (a warning is printed)",
-    )
-    add_signing_arguments(parser)
 
 
 def effective_config(args: argparse.Namespace) -> Any:
@@ -218,7 +223,7 @@ def _sim_config(config: Any, aircraft_path: str) -> Any:
         turbulence=config.simulator.turbulence,
         sensor_noise=config.simulator.noise,
         seed=config.simulator.seed,
-        rates_hz={"ATTITUDE": config.timing.rate_hz, "VFR_HUD": config.timing.rate_hz, "HIL_STATE_QUATERNION": config.timing.rate_hz},
+        rates_hz=dict.fromkeys(("ATTITUDE", "VFR_HUD", "HIL_STATE_QUATERNION"), config.timing.rate_hz),
         controller_sysid=config.link.source_system,
     )
 
@@ -288,7 +293,9 @@ def _recorders(
             attachments=attachments,
         )
         sinks.append(mcap)
-    rerun_words = args.rerun if args.rerun is not None else (config.logging.rerun.split() if config.logging.rerun else None)
+    rerun_words = args.rerun
+    if rerun_words is None and config.logging.rerun:
+        rerun_words = config.logging.rerun.split()
     if rerun_words is None and builtin and mcap is not None:
         rerun_words = ["save", str(mcap.path.with_suffix(".rrd"))]
     rerun = None
@@ -315,26 +322,12 @@ def _link_line(report: dict[str, Any], signed: bool) -> str:
     return line + f"signing on: {signing['accepted']} frames accepted, rejected: {rejected}"
 
 
-def run(args: argparse.Namespace) -> int:
-    import contextlib
-
-    from autopilot.bridge import Bridge
-    from autopilot.connection import link_report, open_config_link
+def _link_and_signing(config: Any, args: argparse.Namespace) -> Any:
+    """The link's address checked (a warning printed when it listens beyond loopback), and the signing config."""
     from autopilot.exposure import link_exposure
-    from autopilot.deployment import verify_controller_pin
     from autopilot.link import check_url
-    from autopilot.runner import StopFlag, fly
-    from autopilot.scenario import default_scenario_path, read_scenario_file
     from autopilot.signing import signing_config
-    from autopilot.summary import format_summary, summarize
-    from logs.channels import (
-        ATTACHMENT_AIRCRAFT,
-        ATTACHMENT_CONFIG,
-        ATTACHMENT_CONTROLLER,
-        ATTACHMENT_SCENARIO,
-    )
 
-    config = effective_config(args)
     if config.link.connect is not None:
         check_url(config.link.connect)
         exposure = link_exposure(config.link.connect, allow_remote=config.link.allow_remote)
@@ -345,68 +338,110 @@ def run(args: argparse.Namespace) -> int:
     )
     if key_warning is not None:
         print(f"WARNING: {key_warning}", file=sys.stderr)
-    scenario_path = config.scenario or str(default_scenario_path())
-    scenario = read_scenario_file(scenario_path)
+    return signing
+
+
+def _start_simulator(stack: Any, config: Any, aircraft_path: str, signing: Any) -> tuple[Any, Any, Any]:
+    """The built-in simulator started in ``stack``: ``(simulator, placement or None, the config flying it)``."""
+    from dataclasses import replace
+
+    from hil.sim import run_simulator_process
+
+    sim = stack.enter_context(run_simulator_process(replace(_sim_config(config, aircraft_path), signing=signing)))
+    config = config.with_overrides(link={"connect": sim.connect_url})
+    placement = _place_simulator(sim.pid, config)
+    if placement is not None:
+        config = config.with_overrides(timing={"cpu_affinity": placement[1]})
+    return sim, placement, config
+
+
+def _attachments(config: Any, scenario: Any, controller_text: str, aircraft_text: str | None) -> dict[str, bytes]:
+    from logs.channels import ATTACHMENT_AIRCRAFT, ATTACHMENT_CONFIG, ATTACHMENT_CONTROLLER, ATTACHMENT_SCENARIO
+
+    attachments = {
+        ATTACHMENT_CONTROLLER: controller_text.encode("utf-8"),
+        ATTACHMENT_SCENARIO: scenario.text.encode("utf-8"),
+        ATTACHMENT_CONFIG: config.to_toml().encode("utf-8"),
+    }
+    if aircraft_text is not None:
+        attachments[ATTACHMENT_AIRCRAFT] = aircraft_text.encode("utf-8")
+    return attachments
+
+
+def _announce(config: Any, scenario: Any, controller: Any, duration_s: float, aircraft_path: str, sim: Any,
+              placement: Any, mcap: Any) -> None:
+    timing = config.timing
+    clock = "lockstep (the simulator is the clock)" if timing.lockstep else f"real time at {timing.rate_hz:g} Hz"
+    where = f"built-in simulator ({aircraft_path}) at {config.link.connect}" if sim is not None else config.link.connect
+    print(f"Flying {scenario.name!r} for {duration_s:g} s against {where}, {clock}, output {config.output.kind}.")
+    print(f"Controller {controller.sha256[:12]} ({controller.aircraft_name}, {controller.rate_hz:g} Hz).")
+    if sim is not None:
+        noise = "on" if config.simulator.noise else "off"
+        print(
+            f"Simulator: servo and engine lags on, turbulence {config.simulator.turbulence}, sensor noise {noise} "
+            "(the design prediction in the summary has no lags and no limits)."
+        )
+        if placement is not None:
+            print(f"Simulator on CPU {placement[0]}, the loop on CPUs {list(placement[1])} (cpu_affinity to choose).")
+    if mcap is not None:
+        print(f"Logging to {mcap.path}")
+
+
+def _fly_logged(bridge: Any, config: Any, signing: Any, sinks: tuple[Any, Any, Any], duration_s: float,
+                quiet: bool) -> tuple[Any, Any]:
+    """Fly over the config's link, the run log and the Rerun sink closed however it ends: ``(result, link)``."""
+    from autopilot.connection import open_config_link
+    from autopilot.runner import StopFlag, fly
+
+    recorder, mcap, rerun = sinks
+    progress = _Progress(duration_s, quiet=quiet)
+    stop = StopFlag()
+    result = None
+    ended = "error"
+    try:
+        with open_config_link(config, signing=signing) as link, stop.installed():
+            result = fly(bridge, link, recorder, duration_s=duration_s, stop=stop, on_tick=progress)
+        ended = "clean" if result.ended == "duration" else "signal"
+    finally:
+        progress.done()
+        if mcap is not None:
+            if result is not None:
+                mcap.set_run_end(ticks=result.ticks, overruns=result.overruns)
+            mcap.close(ended=ended)
+        if rerun is not None:
+            rerun.close()
+    return result, link
+
+
+def run(args: argparse.Namespace) -> int:
+    import contextlib
+
+    from autopilot.bridge import Bridge
+    from autopilot.connection import link_report
+    from autopilot.deployment import verify_controller_pin
+    from autopilot.scenario import default_scenario_path, read_scenario_file
+    from autopilot.summary import format_summary, summarize
+
+    config = effective_config(args)
+    signing = _link_and_signing(config, args)
+    scenario = read_scenario_file(config.scenario or str(default_scenario_path()))
     controller, controller_text, aircraft_text, aircraft_path = _controller(config)
-    verify_controller_pin(controller.sha256, config.controller_sha256, source=config.controller or "designed on the fly")
+    pinned_source = config.controller or "designed on the fly"
+    verify_controller_pin(controller.sha256, config.controller_sha256, source=pinned_source)
     builtin = config.link.connect is None
     Bridge(controller, scenario, config)  # refuse a bad combination before starting anything
     with contextlib.ExitStack() as stack:
-        sim = None
-        placement = None
+        sim = placement = None
         if builtin:
-            from dataclasses import replace
-
-            from hil.sim import run_simulator_process
-
-            sim_config = replace(_sim_config(config, aircraft_path), signing=signing)
-            sim = stack.enter_context(run_simulator_process(sim_config))
-            config = config.with_overrides(link={"connect": sim.connect_url})
-            placement = _place_simulator(sim.pid, config)
-            if placement is not None:
-                config = config.with_overrides(timing={"cpu_affinity": placement[1]})
+            sim, placement, config = _start_simulator(stack, config, aircraft_path, signing)
         bridge = Bridge(controller, scenario, config)
         duration_s = config.duration_s if config.duration_s is not None else scenario.duration_s
-        attachments = {
-            ATTACHMENT_CONTROLLER: controller_text.encode("utf-8"),
-            ATTACHMENT_SCENARIO: scenario.text.encode("utf-8"),
-            ATTACHMENT_CONFIG: config.to_toml().encode("utf-8"),
-        }
-        if aircraft_text is not None:
-            attachments[ATTACHMENT_AIRCRAFT] = aircraft_text.encode("utf-8")
+        attachments = _attachments(config, scenario, controller_text, aircraft_text)
         recorder, mcap, rerun, rrd = _recorders(
             config, args, controller, attachments, controller.aircraft_name, builtin=builtin
         )
-        clock = "lockstep (the simulator is the clock)" if config.timing.lockstep else f"real time at {config.timing.rate_hz:g} Hz"
-        where = f"built-in simulator ({aircraft_path}) at {config.link.connect}" if builtin else config.link.connect
-        print(f"Flying {scenario.name!r} for {duration_s:g} s against {where}, {clock}, output {config.output.kind}.")
-        print(f"Controller {controller.sha256[:12]} ({controller.aircraft_name}, {controller.rate_hz:g} Hz).")
-        if sim is not None:
-            noise = "on" if config.simulator.noise else "off"
-            print(
-                f"Simulator: servo and engine lags on, turbulence {config.simulator.turbulence}, sensor noise {noise} "
-                "(the design prediction in the summary has no lags and no limits)."
-            )
-            if placement is not None:
-                print(f"Simulator on CPU {placement[0]}, the loop on CPUs {list(placement[1])} (cpu_affinity to choose).")
-        if mcap is not None:
-            print(f"Logging to {mcap.path}")
-        progress = _Progress(duration_s, quiet=args.quiet)
-        stop = StopFlag()
-        result = None
-        ended = "error"
-        try:
-            with open_config_link(config, signing=signing) as link, stop.installed():
-                result = fly(bridge, link, recorder, duration_s=duration_s, stop=stop, on_tick=progress)
-            ended = "clean" if result.ended == "duration" else "signal"
-        finally:
-            progress.done()
-            if mcap is not None:
-                if result is not None:
-                    mcap.set_run_end(ticks=result.ticks, overruns=result.overruns)
-                mcap.close(ended=ended)
-            if rerun is not None:
-                rerun.close()
+        _announce(config, scenario, controller, duration_s, aircraft_path, sim, placement, mcap)
+        result, link = _fly_logged(bridge, config, signing, (recorder, mcap, rerun), duration_s, args.quiet)
         print(format_summary(summarize(result, controller, scenario, bridge)))
         print(_link_line(link_report(link), signing is not None))
         if mcap is not None:
