@@ -16,7 +16,7 @@ from autopilot.config.checks import (
     set_enum,
 )
 from autopilot.errors import ConfigError
-from autopilot.scheduler import CPU_DMA_LATENCY_MAX_US, SchedPolicy
+from autopilot.realtime_os import CPU_DMA_LATENCY_MAX_US, SchedPolicy
 
 RATE_MIN_HZ, RATE_MAX_HZ = 10.0, 400.0
 #: The highest RC channel RC_CHANNELS_OVERRIDE carries (MAVLink 2).
@@ -42,6 +42,21 @@ class AntiWindup(StrEnum):
 
     CONDITIONING = "conditioning"
     NONE = "none"
+
+
+class TimingMode(StrEnum):
+    """How a real-time loop waits for its deadlines (:mod:`autopilot.timing.deadlines`).
+
+    ``low-latency``: sleep most of the way, then spin on the clock through the
+    spin margin (and, aligned to the telemetry, through its arrival window,
+    ticking as soon as it is in): a core is busy for each spin.
+    ``low-cpu``: no spin and no tick on the telemetry's arrival; the loop
+    sleeps in ``select`` on the link up to each deadline (reading what
+    arrives), for battery-powered companion computers.
+    """
+
+    LOW_LATENCY = "low-latency"
+    LOW_CPU = "low-cpu"
 
 
 class Turbulence(StrEnum):
@@ -97,7 +112,9 @@ class LinkConfig:
         for key in ("source_component", "target_component", "signing_link_id"):
             check_int(f"link.{key}", getattr(self, key), 0, 255)
         if self.source_system == self.target_system and self.source_component == self.target_component:
-            raise fail("link.source_component", self.source_component, "a (system, component) different from the vehicle's")
+            raise fail(
+                "link.source_component", self.source_component, "a (system, component) different from the vehicle's"
+            )
         set_enum(self, "link", "measurement", Measurement)
         check_number("link.heartbeat_wait_s", self.heartbeat_wait_s, 0.0, 600.0, open_lo=True)
         check_number("link.heartbeat_interval_s", self.heartbeat_interval_s, 0.1, 10.0)
@@ -113,9 +130,9 @@ class TimingConfig:
 
     ``rate_hz`` (10..400) on absolute deadlines, or one tick per simulator
     frame when ``lockstep`` (``lockstep_timeout_s``: how long a frame may be
-    missing before a warning).
+    missing before a warning). ``mode``: :class:`TimingMode`.
 
-    Real time (:func:`autopilot.scheduler.enter_realtime`, for the loop
+    Real time (:func:`autopilot.realtime_os.enter_realtime`, for the loop
     thread of a real-time flight only): ``sched_policy`` ``auto`` takes
     SCHED_FIFO at ``sched_priority`` when permitted and warns (an event) when
     not, ``fifo`` (``--sched-fifo``) refuses to fly without it, ``other``
@@ -124,27 +141,24 @@ class TimingConfig:
     flying, no CPU idles in a state slower to wake than this (machine-wide,
     costs power; off by default).
 
-    The spin margin starts at ``spin_us`` and, with
+    Low-latency mode only (the low-CPU mode never spins):
+    the spin margin starts at ``spin_us`` and, with
     ``spin_adaptive``, follows the measured sleep overshoot
-    (:class:`autopilot.scheduler.SpinMargin`), at most ``spin_max_us`` and a
+    (:class:`autopilot.timing.SpinMargin`), at most ``spin_max_us`` and a
     fifth of the period. ``align_to_telemetry``: once, after 1.5 s, delay the
     deadline grid to just after the telemetry's arrival phase
-    (:class:`autopilot.scheduler.PhaseAligner`), so a sample waits ~0.1 ms
+    (:class:`autopilot.timing.PhaseAligner`), so a sample waits ~0.1 ms
     plus its scatter for its tick instead of up to a period.
-    ``tick_on_telemetry``: once aligned, the spin before each deadline covers
+    ``tick_on_telemetry`` (low-latency mode only): once aligned, the spin before each deadline covers
     the telemetry's arrival window and reads the link; the tick runs as soon
     as fresh airspeed and pitch are both in, at most that window before its
-    deadline, else at the deadline. ``warm_tick_path``: while ticking on
-    telemetry, before the quiet stretch of each wait, a rehearsal bridge that
-    flies nothing runs the tick's code on the last datagrams
-    (:meth:`autopilot.bridge.Bridge.rehearse`; nothing it makes is sent or
-    logged), so that the processor's caches hold that code when the
-    measurement arrives.
+    deadline, else at the deadline.
     """
 
     rate_hz: float = 50.0
     lockstep: bool = False
     lockstep_timeout_s: float = 2.0
+    mode: TimingMode = TimingMode.LOW_LATENCY
     sched_policy: SchedPolicy = SchedPolicy.AUTO
     sched_priority: int = 50
     lock_memory: bool = True
@@ -155,15 +169,15 @@ class TimingConfig:
     spin_max_us: float = 300.0
     align_to_telemetry: bool = True
     tick_on_telemetry: bool = True
-    warm_tick_path: bool = True
 
     def __post_init__(self) -> None:
         check_number("timing.rate_hz", self.rate_hz, RATE_MIN_HZ, RATE_MAX_HZ)
         check_number("timing.lockstep_timeout_s", self.lockstep_timeout_s, 0.0, 600.0, open_lo=True)
         set_enum(self, "timing", "sched_policy", SchedPolicy)
         check_int("timing.sched_priority", self.sched_priority, 1, 99)
-        check_bools(self, "timing", "lockstep", "lock_memory", "spin_adaptive", "align_to_telemetry", "tick_on_telemetry",
-                     "warm_tick_path")
+        check_bools(
+            self, "timing", "lockstep", "lock_memory", "spin_adaptive", "align_to_telemetry", "tick_on_telemetry"
+        )
         if self.cpu_affinity is not None:
             cpus = self.cpu_affinity
             if (

@@ -1,7 +1,10 @@
 """A :class:`~autopilot.config.groups.FlyConfig` from TOML text (written back by ``FlyConfig.to_toml``).
 
 One table per group (``[link]``, ``[timing]``, ...; see :mod:`autopilot.config`).
-Unknown keys are refused with the nearest known key suggested. A key of the
+Unknown keys are refused with the nearest known key suggested
+(:func:`design.files.unknown_key`); every refusal is a
+:class:`~autopilot.errors.ConfigFileError` (file, key path, value, what is
+allowed), the shape of every file a user writes (:mod:`design.files`). A key of the
 old flat layout (``rate_hz`` at the top, ``sched_fifo``) in a user's file is
 refused naming where it lives now; the ``config.toml`` of a run log written
 before the groups (``legacy=True``, :meth:`autopilot.bridge.Bridge.from_texts`)
@@ -10,14 +13,14 @@ is read by moving each old key to its place.
 
 from __future__ import annotations
 
-import difflib
-import tomllib
 from collections.abc import Mapping
 from dataclasses import fields, replace
 from typing import Any
 
+from autopilot.config import checks
 from autopilot.config.groups import FlyConfig, is_group
-from autopilot.errors import ConfigError
+from autopilot.errors import ConfigFileError
+from design.files import parse_toml, unknown_key
 
 #: The flat keys of the layout before the groups, and where each lives now (``group.key``).
 MOVED_KEYS: dict[str, str] = {
@@ -29,7 +32,6 @@ MOVED_KEYS: dict[str, str] = {
     **{k: f"timing.{k}" for k in (
         "rate_hz", "lockstep", "lockstep_timeout_s", "sched_policy", "sched_priority", "lock_memory", "cpu_affinity",
         "cpu_dma_latency_us", "spin_us", "spin_adaptive", "spin_max_us", "align_to_telemetry", "tick_on_telemetry",
-        "warm_tick_path",
     )},
     "anti_windup": "law.anti_windup",
     "anti_windup_gain": "law.anti_windup_gain",
@@ -44,37 +46,50 @@ MOVED_KEYS: dict[str, str] = {
     "sim_seed": "simulator.seed",
     "sched_fifo": "timing.sched_policy",
 }
+#: Keys whose option is gone, and why; a run log that has one is read without it.
+REMOVED_KEYS: dict[str, str] = {
+    "warm_tick_path": "the rehearsal of the tick's code before each spin is gone: side by side it did not cut "
+    "telemetry-to-command p99 by the 20 % it had to (benchmarks/bench_loop.py, ablation)",
+}
 
 
-def _unknown(source: str, path: str, key: str, known: list[str]) -> ConfigError:
-    where = f"{path}.{key}" if path else key
-    near = difflib.get_close_matches(key, known, n=1, cutoff=0.6)
-    hint = f"; did you mean {near[0]!r}?" if near else ""
-    return ConfigError(f"{source}: unknown key {where!r}{hint} (known here: {', '.join(sorted(known))})")
+def _removed(source: str, path: str, value: Any) -> ConfigFileError:
+    why = REMOVED_KEYS[path.rpartition(".")[2]]
+    return ConfigFileError(source, path, value, "", problem=f"no longer an option: {why}")
 
 
-def _moved(source: str, key: str, value: Any) -> ConfigError:
+def _moved(source: str, key: str, value: Any) -> ConfigFileError:
     new = MOVED_KEYS[key]
     group, _, name = new.partition(".")
     if key == "sched_fifo":
-        return ConfigError(f"{source}: key 'sched_fifo' is gone; write [timing] sched_policy = \"fifo\" instead")
+        return ConfigFileError(source, key, value, '[timing] sched_policy = "fifo"', problem="gone")
     what = f"[{new}] table" if isinstance(value, Mapping) else f"[{group}] {name}"
-    return ConfigError(f"{source}: key {key!r} moved: write it as {what} ({new})")
+    return ConfigFileError(source, key, value, new, problem=f"moved: write it as {what}")
+
+
+def _in_file(source: str, exc: ConfigFileError) -> ConfigFileError:
+    """A construction check's error, said of the file ``source``."""
+    return ConfigFileError(source, exc.key, exc.value, exc.allowed, problem=exc.problem, suggestion=exc.suggestion)
 
 
 def _merge(base: Any, data: Any, path: str, source: str) -> Any:
     """``base`` (a config dataclass) with the values of the table ``data`` replacing its own, checked."""
     if not isinstance(data, Mapping):
-        raise ConfigError(f"config {path}: got {data!r}, allowed: a table")
+        raise ConfigFileError(source, path, data, "a table")
     known = [f.name for f in fields(base)]
     values: dict[str, Any] = {}
     for key, value in data.items():
-        if key not in known:
-            raise _unknown(source, path, key, known)
-        current = getattr(base, key)
         here = f"{path}.{key}" if path else key
+        if key not in known:
+            if key in REMOVED_KEYS and path in ("", "timing"):
+                raise _removed(source, here, value)
+            raise unknown_key(source, here, value, known, error=ConfigFileError)
+        current = getattr(base, key)
         values[key] = _merge(current, value, here, source) if is_group(current) else value
-    return replace(base, **values)
+    try:
+        return replace(base, **values)
+    except ConfigFileError as exc:
+        raise (exc if source == checks.SOURCE else _in_file(source, exc)) from None
 
 
 def _is_new_output(key: str, value: Any) -> bool:
@@ -83,11 +98,16 @@ def _is_new_output(key: str, value: Any) -> bool:
 
 
 def _regroup(data: Mapping[str, Any]) -> dict[str, Any]:
-    """A run log's flat ``config.toml`` mapping rearranged into the groups (``sched_fifo = true`` is ``fifo``)."""
+    """A run log's ``config.toml`` mapping rearranged into the groups (``sched_fifo = true`` is ``fifo``; the
+    keys of removed options, :data:`REMOVED_KEYS`, left out)."""
     grouped: dict[str, Any] = {}
     fifo = data.get("sched_fifo") is True
     for key, value in data.items():
-        if _is_new_output(key, value):
+        if key in REMOVED_KEYS:
+            continue
+        if key == "timing" and isinstance(value, Mapping):
+            grouped[key] = {k: v for k, v in value.items() if k not in REMOVED_KEYS}
+        elif _is_new_output(key, value):
             grouped.setdefault("output", {}).update(value)
         elif key not in MOVED_KEYS:
             grouped[key] = value
@@ -120,8 +140,5 @@ def parse_config_toml(
     text: str, *, base: FlyConfig | None = None, source: str = "<config>", legacy: bool = False
 ) -> FlyConfig:
     """Parse the TOML text of a ``--config`` file (or, ``legacy``, a run log's ``config.toml`` of any age)."""
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{source}: not valid TOML: {exc}") from exc
+    data = parse_toml(text, source=source, error=ConfigFileError)
     return config_from_mapping(data, base=base, source=source, legacy=legacy)

@@ -12,7 +12,7 @@ from autopilot.errors import AutopilotError
 from autopilot.link import MavlinkLink
 from autopilot.runner import fly
 from autopilot.scenario import parse_scenario_toml
-from autopilot.scheduler import PhaseAligner
+from autopilot.timing import PhaseAligner
 
 PERIOD = 10_000_000
 
@@ -114,16 +114,10 @@ def test_a_real_time_flight_aligns_its_grid_when_asked(paper, list_recorder, ali
         assert result.aligned_at_tick >= 50 + 25  # 1 s to settle, then 25 new samples
     else:
         assert aligned == [] and result.aligned_at_tick is None and result.alignments == 0
-    rehearsed = [m for m in events if m.startswith("rehearsed the tick's code")]
-    assert len(rehearsed) == (1 if align and on_telemetry else 0)  # warm_tick_path (default) needs both
     loop = [p["message"] for _, p in list_recorder.topic("/events") if p["name"] == "loop"]
     assert len(loop) == 1 and loop[0].startswith("garbage collection between ticks")
     if align and on_telemetry:
         assert early, f"no tick ran on its telemetry's arrival: {events}"
-        # the understudy rehearses only before the spins of the aligned grid; a wait whose link sleep overran into
-        # the spin has no time for it (SCHED_OTHER here), so how many is the host's: the unit tests pin the rest
-        count, of = (int(v) for v in rehearsed[0].split(" before ")[1].split(" spins")[0].split(" of "))
-        assert of == result.ticks and count <= result.ticks - (50 + 25), events  # none before the first alignment
         assert min(p["tick"] for p in early) >= 50 + 25  # never before the grid is aligned
         for p in early:  # before its deadline, after the telemetry that completed its input
             assert p["wake_mono_ns"] < p["deadline_mono_ns"] and p["lateness_us"] >= 0.0
@@ -181,32 +175,21 @@ def test_without_realign_after_the_alignment_is_once():
         PhaseAligner(PERIOD, settle_ticks=0, samples=16, realign_after=0)
 
 
-def test_a_failing_rehearsal_stops_the_rehearsals_and_not_the_flight(paper, vehicle_encoder) -> None:
-    import time
+def test_a_low_cpu_flight_ticks_on_its_deadlines_with_one_wake_up_each(paper, list_recorder) -> None:
+    from hil.sim import SimConfig, run_simulator_process
 
-    from autopilot.bridge import LEVEL_WARNING
-    from autopilot.recording import NullRecorder
-    from autopilot.runner import _Io, _TelemetryPacing
-    from autopilot.scheduler import DeadlineClock
-
-    bridge = Bridge(paper.controller, parse_scenario_toml("name = 'hold'\nduration_s = 5.0\n", source="hold"),
-                    FlyConfig())
-    io = _Io(bridge, object(), NullRecorder(), time.monotonic_ns)
-    notes: list[tuple[int, str]] = []
-    pacing = _TelemetryPacing(io, DeadlineClock(PERIOD), lambda level, message: notes.append((level, message)))
-    vehicle = vehicle_encoder()
-    io.recent.extend([vehicle.vfr_hud(201.0), vehicle.attitude(0.04)])
-    pacing.warm()
-    assert pacing.rehearsals == 0  # not before ticks may run on their telemetry (aligned)
-    pacing.early_ok = True
-    pacing.warm()
-    assert pacing.rehearsals == 1 and notes == []
-
-    def fails(*args: object) -> None:
-        raise ValueError("a datagram the understudy chokes on")
-
-    pacing.understudy.rehearse = fails
-    pacing.warm()
-    pacing.warm()
-    assert pacing.understudy is None and pacing.rehearsals == 1
-    assert len(notes) == 1 and notes[0][0] == LEVEL_WARNING and "chokes on" in notes[0][1]
+    scenario = parse_scenario_toml("name = 'hold'\nduration_s = 2.5\n", source="hold")
+    config = FlyConfig(timing=TimingConfig(rate_hz=50.0, mode="low-cpu"), link=LinkConfig(heartbeat_wait_s=20.0))
+    with run_simulator_process(SimConfig(turbulence="off", sensor_noise=False)) as sim:
+        bridge = Bridge(paper.controller, scenario, config)
+        with MavlinkLink(sim.connect_url) as link:
+            result = fly(bridge, link, list_recorder, duration_s=scenario.duration_s)
+    assert result.ended == "duration" and result.ticks >= 100
+    timing = [p for _, p in list_recorder.topic("/loop_timing")]
+    assert not any(p["early"] for p in timing)  # no tick on the telemetry's arrival
+    assert all(p["wake_mono_ns"] >= p["deadline_mono_ns"] for p in timing)  # never woke before its deadline
+    events = [p["message"] for _, p in list_recorder.topic("/events") if p["name"] == "realtime"]
+    assert "timing mode low-cpu: no spin, one wake-up per tick at its deadline" in events
+    assert not any(m.startswith("spin margin") for m in events)  # nothing learned: nothing spun
+    engaged = [p for _, p in list_recorder.topic("/command") if p.get("engaged")]
+    assert engaged  # it flew the law, not only the failsafe

@@ -19,9 +19,9 @@ from autopilot.commands import fly as fly_command
 from autopilot.config import FlyConfig, LinkConfig, TimingConfig, parse_config_toml
 from autopilot.errors import ConfigError
 from autopilot.link import MavlinkLink
+from autopilot.realtime_os import get_timer_slack_ns, realtime_request
 from autopilot.runner import fly
 from autopilot.scenario import parse_scenario_toml
-from autopilot.scheduler import get_timer_slack_ns, realtime_request
 
 SCENARIO = parse_scenario_toml("name = 'hold'\nduration_s = 0.6\n", source="hold")
 
@@ -58,20 +58,20 @@ def test_defaults_take_what_is_permitted_and_learn_the_spin() -> None:
 @pytest.mark.parametrize(
     "text, match",
     [
-        ('[timing]\nsched_policy = "rt"', "config timing.sched_policy: got 'rt'"),
-        ('[timing]\nsched_policy = "other"\nsched_fifo = true', "unknown key 'timing.sched_fifo'"),
+        ('[timing]\nsched_policy = "rt"', "timing.sched_policy: got 'rt'"),
+        ('[timing]\nsched_policy = "other"\nsched_fifo = true', "timing.sched_fifo: unknown key"),
         ("sched_fifo = true", 'sched_fifo.*sched_policy = "fifo"'),
-        ("[timing]\nlock_memory = 1", "config timing.lock_memory"),
-        ("[timing]\ncpu_affinity = []", "config timing.cpu_affinity: got"),
-        ("[timing]\ncpu_affinity = [-1]", "config timing.cpu_affinity"),
+        ("[timing]\nlock_memory = 1", "timing.lock_memory"),
+        ("[timing]\ncpu_affinity = []", "timing.cpu_affinity: got"),
+        ("[timing]\ncpu_affinity = [-1]", "timing.cpu_affinity"),
         ("[timing]\ncpu_affinity = [0, 0]", "distinct"),
-        ('[timing]\ncpu_affinity = "1"', "config timing.cpu_affinity"),
-        ("[timing]\ncpu_affinity = [true]", "config timing.cpu_affinity"),
-        ("[timing]\nspin_adaptive = 1", "config timing.spin_adaptive"),
-        ("[timing]\nspin_max_us = 0.0", "config timing.spin_max_us"),
-        ("[timing]\nspin_max_us = 6000.0", "config timing.spin_max_us"),
-        ("[timing]\ncpu_dma_latency_us = -1", "config timing.cpu_dma_latency_us"),
-        ("[timing]\ncpu_dma_latency_us = 1.5", "config timing.cpu_dma_latency_us"),
+        ('[timing]\ncpu_affinity = "1"', "timing.cpu_affinity"),
+        ("[timing]\ncpu_affinity = [true]", "timing.cpu_affinity"),
+        ("[timing]\nspin_adaptive = 1", "timing.spin_adaptive"),
+        ("[timing]\nspin_max_us = 0.0", "timing.spin_max_us"),
+        ("[timing]\nspin_max_us = 6000.0", "timing.spin_max_us"),
+        ("[timing]\ncpu_dma_latency_us = -1", "timing.cpu_dma_latency_us"),
+        ("[timing]\ncpu_dma_latency_us = 1.5", "timing.cpu_dma_latency_us"),
     ],
 )
 def test_bad_real_time_keys_are_refused(text: str, match: str) -> None:

@@ -17,7 +17,7 @@ import pytest
 
 from autopilot.config import FlyConfig, TimingConfig
 from autopilot.errors import AutopilotError
-from autopilot.scheduler import POLL_STOP_NS, SPIN_MAX_PERIOD_SHARE, DeadlineClock, SpinMargin, loop_deadlines
+from autopilot.timing import POLL_STOP_NS, SPIN_MAX_PERIOD_SHARE, DeadlineClock, SpinMargin, loop_deadlines
 
 BIN_NS = 5_000
 GUARD_NS = 30_000
@@ -205,26 +205,26 @@ def test_deadline_clock_polls_through_the_spin_and_its_window_and_may_end_early(
     assert polled and max(polled) < deadline - POLL_STOP_NS
 
 
-def test_deadline_clock_warms_once_before_the_quiet_stretch_and_not_when_there_is_no_time(monkeypatch) -> None:
+def test_the_low_cpu_mode_sleeps_up_to_each_deadline_and_never_spins(monkeypatch) -> None:
     fake = _FakeTime([0])
-    monkeypatch.setattr(time, "sleep", fake.sleep)
-    clock = DeadlineClock(10_000_000, spin_ns=100_000, quiet_ns=300_000, clock=fake.clock)
-    clock.start(fake.clock() + 10_000_000)
-    deadline = clock.deadline_ns
-    warmed: list[int] = []
+    monkeypatch.setattr(time, "sleep", lambda seconds: pytest.fail("the low-cpu wait sleeps in the caller's sleep"))
+    clock = loop_deadlines(FlyConfig(timing=TimingConfig(rate_hz=50.0, mode="low-cpu")), fake.clock)
+    assert (clock.spin_ns, clock.quiet_ns, clock.margin) == (0, 0, None)
+    clock.start(fake.clock() + clock.period_ns)
+    for _ in range(20):
+        deadline = clock.deadline_ns
+        reads_before = fake.now_ns
+        asked: list[float] = []
 
-    def link_sleep(seconds: float) -> None:
-        fake.now_ns += math.ceil(seconds * 1e9)
+        def sleep(seconds: float) -> None:  # wakes 40 µs late, as a timer does
+            asked.append(seconds)
+            fake.sleep(seconds)
+            fake.now_ns += 40_000
 
-    def warm() -> None:  # the rehearsal takes 150 µs
-        warmed.append(fake.now_ns)
-        fake.now_ns += 150_000
-
-    assert clock.wait(link_sleep, None, warm) >= deadline
-    # once, where the link sleep ends (quiet plus spin before the deadline); the spin still starts on time
-    assert len(warmed) == 1 and deadline - 400_000 <= warmed[0] <= deadline - 399_000
-    clock.advance()
-    fake.now_ns = clock.deadline_ns - 50_000  # already inside the spin: no time to rehearse
-    warmed.clear()
-    clock.wait(link_sleep, None, warm)
-    assert warmed == []
+        woke = clock.wait(sleep, None)
+        # one sleep, asked for all the way to the deadline; woke after it; a handful of clock reads, no spin
+        assert len(asked) == 1 and abs(asked[0] * 1e9 - (deadline - reads_before)) < 1_000
+        assert deadline <= woke <= deadline + 41_000
+        assert (fake.now_ns - woke) < 1_000
+        clock.advance()
+        fake.now_ns = clock.deadline_ns - clock.period_ns + 3_000_000  # the tick's work took 3 ms

@@ -16,11 +16,11 @@ import tomllib
 from pathlib import Path
 
 import pytest
+from unit_file import unit_entries
 
 from autopilot.config import FlyConfig, LinkConfig, TimingConfig, config_from_mapping
 from autopilot.deployment import FAIL, OK, WARN, check_files, realtime_check
-from autopilot.scheduler import RealtimeRequest, kernel_preemption, probe_realtime
-from unit_file import unit_entries
+from autopilot.realtime_os import RealtimeRequest, kernel_preemption, probe_realtime
 
 
 def test_the_shipped_unit_permits_what_the_shipped_config_asks(repo_root) -> None:
@@ -106,3 +106,11 @@ def _check_as_unprivileged(repo_root: Path, folder: Path) -> None:
     assert lines["realtime"].split()[0] == FAIL
     assert 'sched_policy = "fifo": SCHED_FIFO 50 not permitted' in lines["realtime"]
     assert "LimitRTPRIO=50" in lines["realtime"]
+
+
+def test_the_shipped_config_picks_the_low_cpu_mode_and_says_why(repo_root) -> None:
+    text = (repo_root / "autopilot/deploy/companion.toml").read_text(encoding="utf-8")
+    config = config_from_mapping(tomllib.loads(text), source="companion.toml")
+    assert config.timing.mode == "low-cpu"
+    comment = text[text.index("[timing]"): text.index('mode = "low-cpu"')]
+    assert "battery" in comment and "low-latency" in comment  # which mode, and why not the other
