@@ -87,13 +87,22 @@ def spectral_factor(psi: np.ndarray, m: np.ndarray, q: float, *, axis_rtol: floa
 
 
 def solve_diophantine(
-    t: np.ndarray, p: np.ndarray, psi: np.ndarray, m: np.ndarray, *, max_cond: float = DEFAULT_SYLVESTER_COND
+    t: np.ndarray,
+    p: np.ndarray,
+    psi: np.ndarray,
+    m: np.ndarray,
+    *,
+    max_cond: float = DEFAULT_SYLVESTER_COND,
+    c_degree: int | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """``(a, c)`` of (11) ``t p = c ψ + a m`` with ``deg a <= deg ψ - 1`` (9), ``deg c = deg p - 1``.
 
-    Matching the ``2 n`` coefficients (``n = deg ψ``) is the linear system
-    ``S [c; a] = t p`` with ``S`` the Sylvester matrix of ``ψ`` and ``m``
-    (shifted copies as columns), nonsingular exactly when ``ψ, m`` are coprime.
+    Matching the coefficients is the linear system ``S [c; a] = t p`` with
+    ``S`` the Sylvester matrix of ``ψ`` and ``m`` (shifted copies as columns),
+    nonsingular exactly when ``ψ, m`` are coprime. ``c_degree`` (default
+    ``deg ψ - 1``) is the degree of ``c``: :func:`design_channel` solves the
+    equation divided by a factor ``t`` and ``ψ`` share, where ``c`` keeps the
+    degree ``deg p - 1`` while ``ψ`` and ``a`` lose that factor's degree.
 
     Raises
     ------
@@ -102,20 +111,24 @@ def solve_diophantine(
         ``max_cond`` (default 1e14): ``ψ`` and ``m`` share a root.
     """
     n = polynomials.degree(psi)
+    nc = n if c_degree is None else c_degree + 1
+    size = nc + n
     rhs = polynomials.multiply(t, p)
-    if len(rhs) > 2 * n:
-        raise DesignError(f"Diophantine (11): deg(t p) = {len(rhs) - 1} exceeds 2 deg psi - 1 = {2 * n - 1}")
-    rhs = np.concatenate([np.zeros(2 * n - len(rhs)), rhs])
-    S = np.zeros((2 * n, 2 * n))
-    m_padded = np.concatenate([np.zeros(n + 1 - len(m)), m])
-    for k in range(n):
+    if len(rhs) > size:
+        raise DesignError(f"Diophantine (11): deg(t p) = {len(rhs) - 1} exceeds deg c + deg psi = {size - 1}")
+    rhs = np.concatenate([np.zeros(size - len(rhs)), rhs])
+    S = np.zeros((size, size))
+    m = polynomials.trim(m)
+    for k in range(nc):  # c_k multiplies psi s^(nc-1-k)
         S[k:k + n + 1, k] = psi
-        S[k:k + n + 1, n + k] = m_padded
+    for k in range(n):  # a_k multiplies m s^(n-1-k)
+        end = size - (n - 1 - k)
+        S[end - len(m):end, nc + k] = m
     cond = np.linalg.cond(S)
     if not np.isfinite(cond) or cond > max_cond:
         raise DesignError(f"Diophantine (11): Sylvester matrix of psi and m is singular (condition {cond:.3g}); they share a root")
     x = np.linalg.solve(S, rhs)
-    c, a = x[:n], x[n:]
+    c, a = x[:nc], x[nc:]
     return polynomials.trim(a), polynomials.trim(c)
 
 
@@ -154,11 +167,30 @@ def optimal_cost(t: np.ndarray, b: np.ndarray, p: np.ndarray, q: float) -> float
     return q * h2_norm_squared(t, p) + h2_norm_squared(b, p)
 
 
+def _diophantine_with_shared_factor(plant: ChannelPlant, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(a, c)`` of (11); when ``t`` and ``ψ`` share the factor ``f = t_shared``, from (11) divided by ``f``.
+
+    ``a m = t p - c ψ`` vanishes at the roots of ``f`` while ``m`` does not
+    (``ψ, m`` coprime), so ``a = f â`` and (11) is ``f (t̂ p - c ψ̂ - â m) = 0``
+    with ``t = f t̂``, ``ψ = f ψ̂``: solving ``t̂ p = c ψ̂ + â m`` (``deg c = deg p
+    - 1`` kept, ``deg â < deg ψ̂``) and forming ``a = f â`` gives ``a`` with the
+    roots of ``f`` exactly, so ``K = N diag(a/c)`` cancels them against ``d``
+    without a numerical cancellation.
+    """
+    shared = plant.t_shared
+    if polynomials.degree(shared) == 0:
+        return solve_diophantine(plant.t, p, plant.psi, plant.m)
+    t_hat = polynomials.deflate(plant.t, shared)
+    psi_hat = polynomials.deflate(plant.psi, shared)
+    a_hat, c = solve_diophantine(t_hat, p, psi_hat, plant.m, c_degree=polynomials.degree(p) - 1)
+    return polynomials.multiply(shared, a_hat), c
+
+
 def design_channel(plant: ChannelPlant) -> ChannelDesign:
     """Spectral factor (6), Diophantine (11), ``b`` (7), cost (20) of one channel, with residuals."""
     psi, m, t, q = plant.psi, plant.m, plant.t, plant.q
     p = spectral_factor(psi, m, q)
-    a, c = solve_diophantine(t, p, psi, m)
+    a, c = _diophantine_with_shared_factor(plant, p)
     b = auxiliary_b(t, p, psi, m, a, q)
     mir = polynomials.mirror
     mul = polynomials.multiply

@@ -13,7 +13,7 @@ of the closed loop). Assumption (ii) is then checked on the reduced pair:
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -36,6 +36,12 @@ class ChannelPlant:
     """One decoupled channel ``ψ y = m u + t e0`` (5), reduced so ``ψ, m`` are coprime.
 
     ``cancelled`` is the monic factor removed from ``Δ d_i`` and ``k_i n_i det G0``.
+    ``t_shared`` is the monic common factor of ``t`` and the reduced ``ψ``
+    (``[1.0]`` when they are coprime). The paper allows it: (11) stays
+    solvable because ``ψ`` and ``m`` are coprime, and then ``a`` vanishes at
+    those roots too (``a m = t p - c ψ``), so ``K = N diag(a/c)`` cancels them
+    against ``d``: they are roots of ``t p`` that are not poles of the loop,
+    and the verification expects them as cancellations.
     """
 
     output: str
@@ -44,6 +50,7 @@ class ChannelPlant:
     t: np.ndarray
     q: float
     cancelled: np.ndarray
+    t_shared: np.ndarray = field(default_factory=lambda: np.ones(1))
 
 
 def decoupler(
@@ -100,9 +107,8 @@ def decoupled_channels(
     ------
     DesignError
         When a reduced channel breaks assumption (ii): ``deg ψ_i <= deg m_i``
-        or ``deg t_i != deg ψ_i - 1``; or when ``t_i`` shares a root with the
-        reduced ``ψ_i`` (the disturbance model ``t_i/ψ_i`` would be of lower
-        order than assumed and the closed loop would not have the root as a pole).
+        or ``deg t_i != deg ψ_i - 1``. A ``t_i`` sharing roots with the reduced
+        ``ψ_i`` is allowed and recorded as ``ChannelPlant.t_shared``.
     """
     _check_sizes(transfer, choices)
     out = []
@@ -127,14 +133,11 @@ def decoupled_channels(
                 f"{polynomials.degree(choice.t)} (t = {_fmt(choice.t)})"
             )
         shared, _ = polynomials.common_factor([psi, choice.t], rtol=cancel_rtol)
-        if polynomials.degree(shared) > 0:
-            raise DesignError(
-                f"{where}: t and psi share the root(s) {np.round(np.roots(shared), 6).tolist()}; "
-                f"T_ii = t/psi (3) would cancel there and that root of t p would not be a mode of the loop; "
-                f"choose t (= {_fmt(choice.t)}) without the roots of psi (= {_fmt(psi)})"
-            )
         out.append(
-            ChannelPlant(output=choice.output, psi=psi, m=m, t=np.asarray(choice.t, float), q=choice.q, cancelled=cancelled)
+            ChannelPlant(
+                output=choice.output, psi=psi, m=m, t=np.asarray(choice.t, float), q=choice.q, cancelled=cancelled,
+                t_shared=shared,
+            )
         )
     return tuple(out)
 

@@ -33,7 +33,7 @@ DEFAULT_TOLERANCES: dict[str, float] = {
     "cleanup_rtol": DEFAULT_CLEANUP_RTOL,
     "cancel_rtol": polynomials.DEFAULT_CANCEL_TOLERANCE,
     "minreal_rtol": DEFAULT_MINREAL_RTOL,
-    "pole_rtol": 1e-6,
+    "pole_rtol": 1e-8,
 }
 
 
@@ -80,7 +80,7 @@ def design_controller(
         Steps of each channel's verification time grid.
     **tolerances
         ``cleanup_rtol`` (1e-10), ``cancel_rtol`` (1e-8), ``minreal_rtol``
-        (1e-9), ``pole_rtol`` (1e-6: largest relative distance allowed between
+        (1e-9), ``pole_rtol`` (1e-8: largest relative distance allowed between
         the roots of ``t_i p_i`` and the closed-loop eigenvalues, and between
         the hidden modes and the plant's poles); see :data:`DEFAULT_TOLERANCES`.
 
@@ -106,7 +106,7 @@ def design_controller(
     plants = decoupled_channels(transfer, aircraft.channels, cancel_rtol=tol["cancel_rtol"])
     channels = tuple(design_channel(plant) for plant in plants)
     continuous = controller_realization(
-        _controller_columns(transfer, aircraft, channels), minreal_rtol=tol["minreal_rtol"]
+        _controller_columns(transfer, aircraft, channels), minreal_rtol=tol["minreal_rtol"], cancel_rtol=tol["cancel_rtol"]
     )
     dt_s = 1.0 / rate_hz
     discrete = tustin(continuous, dt_s, prewarp_rad_s=prewarp_rad_s)
@@ -148,11 +148,11 @@ def design_controller(
 
 def _controller_columns(
     transfer: TransferMatrix, aircraft: Aircraft, channels: tuple[ChannelDesign, ...]
-) -> list[tuple[list[np.ndarray], np.ndarray]]:
-    """Column ``j`` of ``K = N diag(a/c)``: numerators ``adj G0[i][j] k_j n_j a_j``, denominator ``d_j c_j``."""
+) -> list[tuple[list[np.ndarray], tuple[np.ndarray, np.ndarray]]]:
+    """Column ``j`` of ``K = N diag(a/c)``: numerators ``adj G0[i][j] k_j n_j a_j``, denominator factors ``(d_j, c_j)``."""
     m = transfer.size
     columns = []
     for j, (choice, channel) in enumerate(zip(aircraft.channels, channels)):
         nums = [polynomials.multiply(transfer.adj_G0[i][j], [choice.k], choice.n, channel.a) for i in range(m)]
-        columns.append((nums, polynomials.multiply(choice.d, channel.c)))
+        columns.append((nums, (choice.d, channel.c)))
     return columns

@@ -102,6 +102,29 @@ def divide(p: Sequence[float] | np.ndarray, q: Sequence[float] | np.ndarray) -> 
     return trim(quotient), trim(remainder)
 
 
+def deflate(p: Sequence[float] | np.ndarray, factor: Sequence[float] | np.ndarray) -> np.ndarray:
+    """``p / factor`` for a ``factor`` known to divide ``p``, in the numerically stable direction.
+
+    Dividing from the highest power (``numpy.polydiv``) multiplies the
+    rounding errors by about ``|r|`` per coefficient for a root ``r`` of the
+    factor: stable for ``|r| <= 1``, not for fast roots (a servo pole at
+    200 rad/s loses ~2 digits a coefficient). For a factor whose largest root
+    exceeds 1 in magnitude the division is done on the reversed coefficients
+    (``s^n p(1/s)``, whose roots are ``1/r``), where it is stable. The
+    remainder (zero in exact arithmetic) is discarded.
+    """
+    p = trim(p)
+    factor = trim(factor)
+    if degree(factor) == 0:
+        return p / factor[0]
+    if degree(p) < degree(factor):
+        return np.zeros(1)
+    if np.max(np.abs(np.roots(factor))) <= 1.0:
+        return trim(np.polydiv(p, factor)[0], rtol=0.0)
+    reversed_quotient = np.polydiv(p[::-1], factor[::-1])[0]
+    return reversed_quotient[::-1].copy()
+
+
 def relative_residual(lhs: Sequence[float] | np.ndarray, rhs: Sequence[float] | np.ndarray) -> float:
     """``max|lhs - rhs| / max(max|lhs|, max|rhs|)`` over coefficients (0 for two zero polynomials)."""
     a = np.atleast_1d(np.asarray(lhs, dtype=float))
@@ -131,7 +154,7 @@ def common_factor(
     ``s - r`` (with its conjugate for a complex ``r``) is then divided out of
     every polynomial. Returns ``(g, [p / g for p in polys])`` with the
     remainders of the exact divisions discarded (they are below ``rtol`` by
-    the test). Zero polynomials among the others place no condition.
+    the test; :func:`deflate`). Zero polynomials among the others place no condition.
     """
     current = [trim(p) for p in polys]
     factor = np.ones(1)
@@ -143,7 +166,7 @@ def common_factor(
             if all(evaluate_relative(p, root) <= rtol for p in others):
                 f = _root_factor(complex(root), rtol=rtol)
                 factor = multiply(factor, f)
-                current = [divide(p, f)[0] if np.any(p) else p for p in current]
+                current = [deflate(p, f) if np.any(p) else p for p in current]
                 break
         else:
             break

@@ -129,19 +129,120 @@ def minimal_realization(sys: StateSpace, *, rtol: float = DEFAULT_MINREAL_RTOL) 
     return StateSpace(A=A, B=B, C=C, D=D.copy())
 
 
+def _real_factors(roots: Sequence[complex], *, rtol: float) -> list[np.ndarray]:
+    """Monic real factors ``s - r`` and ``(s - r)(s - conj r)`` of ``roots`` (one factor per conjugate pair).
+
+    Ordered by decreasing ``|r|``: :func:`cascade_column` divides by them from
+    the last one, so the slowest roots are deflated first (forward deflation
+    in increasing magnitude is the numerically stable order).
+    """
+    factors = []
+    pending = sorted((complex(r) for r in roots), key=lambda z: (-abs(z), z.imag))
+    while pending:
+        root = pending.pop(0)
+        if abs(root.imag) <= rtol * max(1.0, abs(root)):
+            factors.append(np.array([1.0, -root.real]))
+            continue
+        mate = min(range(len(pending)), key=lambda k: abs(pending[k] - root.conjugate()))
+        pending.pop(mate)
+        factors.append(np.array([1.0, -2.0 * root.real, abs(root) ** 2]))
+    return factors
+
+
+def cascade_column(
+    nums: Sequence[np.ndarray],
+    den_factors: Sequence[np.ndarray],
+    *,
+    cancel_rtol: float = polynomials.DEFAULT_CANCEL_TOLERANCE,
+) -> StateSpace:
+    """Realization of the column ``[num_i / Π den_factors]`` (single input) as a chain of real sections.
+
+    The denominator's roots are taken from its factors (``d_j`` and ``c_j``
+    separately, each far better conditioned than their product). A root at
+    which every numerator vanishes (:func:`design.polynomials.evaluate_relative`
+    at most ``cancel_rtol``, default 1e-8) is cancelled first, so the column is
+    minimal; e.g. the root of ``d_j`` that ``a_j`` shares when ``t_j`` and
+    ``ψ_j`` share it (:class:`design.decoupling.ChannelPlant`), or the ``s`` of
+    ``d_2`` against ``adj G0_12``.
+
+    The remaining roots give real monic factors ``f_1 .. f_K`` (first order,
+    or second order for a conjugate pair). Section ``k`` realizes
+    ``z_k = z_{k-1} / f_k`` (``z_0`` the input) in controllable canonical
+    form; its states are ``s^j z_k``. With ``r_i = num_i - D_i Π f`` the output is
+    ``y_i = D_i u + Σ_k g_ik(s) z_k`` where ``r_i = Σ_k g_ik Π_{l>k} f_l``,
+    ``deg g_ik < deg f_k``: the remainders of dividing by ``f_K, f_{K-1}, ...``
+    in turn. Unlike one companion form of the whole denominator, whose
+    coefficients span many decades when its roots do (0.005 to 200 rad/s for a
+    plant with a servo), every number here is a root or a remainder.
+
+    Raises DesignError if an entry is improper.
+    """
+    roots = [complex(r) for f in den_factors if polynomials.degree(f) > 0 for r in np.roots(polynomials.trim(f))]
+    lead = float(np.prod([polynomials.trim(f)[0] for f in den_factors]))
+    nums = [polynomials.trim(np.asarray(num, dtype=float) / lead) for num in nums]
+    kept = []
+    for factor in reversed(_real_factors(roots, rtol=cancel_rtol)):
+        root = complex(np.roots(factor)[0])
+        live = [num for num in nums if np.any(num)]
+        if live and all(polynomials.evaluate_relative(num, root) <= cancel_rtol for num in live):
+            nums = [polynomials.deflate(num, factor) if np.any(num) else num for num in nums]
+        else:
+            kept.append(factor)
+    return _chain(nums, kept[::-1])
+
+
+def _chain(nums: Sequence[np.ndarray], factors: Sequence[np.ndarray]) -> StateSpace:
+    """The chain of sections of :func:`cascade_column` for monic ``factors`` and the numerators over their product."""
+    den = polynomials.multiply(*factors)
+    n = polynomials.degree(den) if factors else 0
+    sizes = [len(f) - 1 for f in factors]
+    starts = np.concatenate([[0], np.cumsum(sizes)]).astype(int)
+    A = np.zeros((n, n))
+    B = np.zeros((n, 1))
+    for k, f in enumerate(factors):
+        i = starts[k]
+        A[i, i:i + sizes[k]] = -f[1:]
+        if sizes[k] == 2:
+            A[i + 1, i] = 1.0
+        if k == 0:
+            B[i, 0] = 1.0
+        else:
+            A[i, starts[k] - 1] = 1.0  # input of section k is z_{k-1}, the last state of section k-1
+    C = np.zeros((len(nums), n))
+    D = np.zeros((len(nums), 1))
+    for row, num in enumerate(nums):
+        if polynomials.degree(num) > n and np.any(num):
+            raise DesignError(
+                f"controller entry {row}: improper (numerator degree {polynomials.degree(num)} > "
+                f"denominator degree {n}); choose d_j of higher degree"
+            )
+        padded = np.concatenate([np.zeros(n + 1 - len(num)), num])
+        D[row, 0] = padded[0]
+        rest = polynomials.add(padded, -padded[0] * den)
+        for k in range(len(factors) - 1, -1, -1):
+            quotient, remainder = np.polydiv(rest, factors[k]) if len(rest) >= len(factors[k]) else (np.zeros(1), rest)
+            g = np.concatenate([np.zeros(sizes[k] - len(remainder)), remainder])[-sizes[k]:]
+            C[row, starts[k]:starts[k] + sizes[k]] = g
+            rest = quotient
+    return StateSpace(A=A, B=B, C=C, D=D)
+
+
 def controller_realization(
-    columns: Sequence[tuple[Sequence[np.ndarray], np.ndarray]],
+    columns: Sequence[tuple[Sequence[np.ndarray], Sequence[np.ndarray]]],
     *,
     minreal_rtol: float = DEFAULT_MINREAL_RTOL,
+    cancel_rtol: float = polynomials.DEFAULT_CANCEL_TOLERANCE,
     balance_shift_rad_s: float = 1.0,
 ) -> StateSpace:
-    """Minimal, balanced realization of a transfer matrix given column by column as ``(numerators, common denominator)``.
+    """Minimal, balanced realization of a transfer matrix given column by column as ``(numerators, denominator factors)``.
 
-    Companion columns (:func:`companion_column`), stacked (:func:`block_columns`),
-    reduced (:func:`minimal_realization`), then put in the shifted balanced
-    basis (:func:`balanced`, ``balance_shift_rad_s`` default 1 rad/s).
+    Cascade columns (:func:`cascade_column`, cancellations at ``cancel_rtol``),
+    stacked (:func:`block_columns`), reduced (:func:`minimal_realization`:
+    modes shared between columns), then put in the shifted balanced basis
+    (:func:`balanced`, ``balance_shift_rad_s`` default 1 rad/s).
     """
-    reduced = minimal_realization(block_columns([companion_column(n, d) for n, d in columns]), rtol=minreal_rtol)
+    stacked = block_columns([cascade_column(n, f, cancel_rtol=cancel_rtol) for n, f in columns])
+    reduced = minimal_realization(stacked, rtol=minreal_rtol)
     return balanced(reduced, shift_rad_s=balance_shift_rad_s)[0]
 
 

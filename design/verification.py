@@ -190,6 +190,11 @@ def _disturbance_filters(channels: Sequence[ChannelDesign]) -> StateSpace:
     )
 
 
+def _t_kept(channel: ChannelDesign) -> np.ndarray:
+    """``t / t_shared``: the roots of ``t`` that are poles of the loop (the shared ones cancel in ``K``)."""
+    return polynomials.deflate(channel.plant.t, channel.plant.t_shared)
+
+
 def verify(
     F: np.ndarray,
     G: np.ndarray,
@@ -215,7 +220,7 @@ def verify(
     """
     A_cl, B_r = closed_loop(F, G, H, K)
     poles = np.linalg.eigvals(A_cl)
-    designed = tuple(np.roots(polynomials.multiply(ch.plant.t, ch.p)) for ch in channels)
+    designed = tuple(np.roots(polynomials.multiply(_t_kept(ch), ch.p)) for ch in channels)
     hidden, pole_error = match_poles(poles, np.concatenate(designed))
     plant_poles = np.linalg.eigvals(F)
     candidates = np.concatenate([plant_poles, *[np.roots(ch.plant.cancelled) for ch in channels]])

@@ -10,6 +10,7 @@ from design import polynomials
 from design.decoupling import decoupled_channels, decoupler, evaluate
 from design.errors import DesignError
 from design.transfer import transfer_matrix
+from design.verification import match_poles
 
 #: Test points in the complex plane, away from the plants' poles.
 POINTS = [0.3 + 0.7j, -0.05 + 2.0j, 1.5 - 0.2j, 4.0 + 9.0j]
@@ -103,9 +104,8 @@ def _choice(ac, index, **changes):
     [
         (0, {"d": np.array([1.0, 0.5])}, "deg psi > deg m"),
         (1, {"t": np.array([1.0, 2.0])}, "deg t = deg psi - 1 = 2"),
-        (1, {"t": polynomials.from_roots([-1.0, -3.0])}, "share the root"),
     ],
-    ids=["psi not above m", "wrong deg t", "t shares a root with psi"],
+    ids=["psi not above m", "wrong deg t"],
 )
 def test_assumption_ii_is_checked(aircraft_by_name, index, changes, needle) -> None:
     ac = aircraft_by_name["paper"]
@@ -119,3 +119,29 @@ def test_improper_decoupler_is_refused(aircraft_by_name) -> None:
     tr = transfer_matrix(ac.F, ac.G, ac.H)
     with pytest.raises(DesignError, match=r"N\[1,2\] \(24\) is improper"):
         decoupler(tr, _choice(ac, 1, d=polynomials.from_roots([0.0, -2.0])))
+
+
+def test_t_sharing_a_root_with_psi_is_allowed_and_reported_as_a_cancellation(aircraft_by_name) -> None:
+    """The paper allows it (issue 19): psi and m stay coprime, so (11) is solvable; the root cancels.
+
+    t_2 = (s+1)(s+3) shares -1 with d_2 = s(s+1)(s+2). Source of the expectations: (11) with
+    t = f t^, psi = f psi^ gives a = f a^ (design.channel), so K = N diag(a/c) cancels f against d and
+    the closed loop has the roots of t^ p (not f) plus the hidden plant modes; checked at the default
+    pole_rtol (1e-8), nothing loosened.
+    """
+    from dataclasses import replace
+
+    from design.pipeline import design_controller
+
+    ac = aircraft_by_name["paper"]
+    t2 = polynomials.from_roots([-1.0, -3.0])
+    design = design_controller(replace(ac, channels=tuple(_choice(ac, 1, t=t2))))
+    channel = design.channels[1]
+    assert_allclose(channel.plant.t_shared, [1.0, 1.0], rtol=1e-9)
+    assert abs(np.polyval(channel.a, -1.0)) <= 1e-12 * np.max(np.abs(channel.a))
+    assert max(channel.residual_6, channel.residual_7, channel.residual_11) < 1e-13
+    wanted = np.concatenate([np.roots(polynomials.multiply([1.0, 3.0], channel.p)), np.roots(design.channels[0].p),
+                             np.roots(design.channels[0].plant.t), np.linalg.eigvals(ac.F)])
+    left, error = match_poles(design.verification.poles, wanted)
+    assert len(left) == 0 and error < 1e-8
+    assert np.min(np.abs(design.verification.poles + 1.0)) > 1e-3  # -1 is a cancellation, not a pole of the loop
