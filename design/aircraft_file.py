@@ -47,8 +47,21 @@ Layout (see ``design/aircraft/paper.toml`` for a complete example)::
     t = { roots = [-0.1] }                   # disturbance numerator t_i(s), Hurwitz (3)
     q = 50.0                                 # output weight q_i > 0 (2)
 
+    [design]
+    actuators = "in-model"                   # optional: "in-model" (default) or "ignore"
+
+    [actuators.throttle]                     # optional, one per input (see design.actuators)
+    kind = "lag"                             # "lag", "servo" or "direct"
+    time_constant_s = 0.8                    # lag; a servo has natural_frequency_rad_s, damping
+    delay_s = 0.0                            # transport delay (sampled loop only)
+
     [reference]                              # optional, read by design/ only
     [simulator]                              # optional, read by hil/ only
+
+Rate and position limits of an actuator stay in its ``[[inputs]]`` table.
+Migration: the older ``[simulator.actuators] <input>_time_constant_s = τ``
+reads as ``[actuators.<input>] kind = "lag", time_constant_s = τ``; a file
+that describes one actuator both ways is refused.
 
 Engineering value = trim + per_model_unit * model value. Polynomials follow
 :mod:`design.polynomials` (highest power first, or roots with a gain).
@@ -60,16 +73,18 @@ import hashlib
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Annotated, Any
+from typing import Annotated, Any, Literal
 
 import msgspec
 import numpy as np
 
 from design import polynomials
-from design.errors import MISSING, AircraftFileError
+from design.actuators import Actuator
+from design.errors import MISSING, AircraftFileError, DesignError
 from design.files import (
     Finite,
     NonEmpty,
+    NonNegative,
     Positive,
     Table,
     allowed,
@@ -147,9 +162,20 @@ class ChannelTable(Table):
 
 
 class DesignTable(Table):
-    """``[design]``: the designer's choices."""
+    """``[design]``: the designer's choices; ``actuators`` whether the design model has the actuators."""
 
     channels: list[ChannelTable]
+    actuators: Literal["in-model", "ignore"] = "in-model"
+
+
+class ActuatorTable(Table):
+    """One ``[actuators.<input>]`` table: the dynamics of an input (:class:`design.actuators.Actuator`)."""
+
+    kind: Literal["lag", "servo", "direct"] = "direct"
+    time_constant_s: Positive | None = None
+    natural_frequency_rad_s: Positive | None = None
+    damping: Positive | None = None
+    delay_s: NonNegative = 0.0
 
 
 class DecouplerReference(Table):
@@ -200,6 +226,7 @@ class AircraftTable(Table):
     description: str = ""
     reference: ReferenceTable = msgspec.field(default_factory=ReferenceTable)
     simulator: dict[str, Any] = msgspec.field(default_factory=dict)
+    actuators: dict[str, ActuatorTable] = msgspec.field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -260,6 +287,8 @@ class Aircraft:
     simulator: Mapping[str, Any] = field(default_factory=dict)
     source: str = "<string>"
     text_sha256: str = ""
+    actuators: tuple[Actuator, ...] = ()
+    design_actuators: str = "in-model"
 
     def input(self, name: str) -> Signal:
         return _by_name(self.inputs, name, "inputs", self.source)
@@ -300,8 +329,11 @@ def parse_aircraft(text: str, *, source: str = "<string>") -> Aircraft:
                                 f"{FORMAT_VERSION} (the format this software reads)")
     table = decode(data, AircraftTable, source=source, error=AircraftFileError)
     rules = _Rules(source)
+    fields = rules.aircraft(table)
     return Aircraft(
-        **rules.aircraft(table),
+        **fields,
+        actuators=_actuators(source, table, data, fields["inputs"]),
+        design_actuators=table.design.actuators,
         reference=data.get("reference", {}),
         simulator=data.get("simulator", {}),
         source=source,
@@ -448,3 +480,64 @@ class _Rules:
             "outputs": outputs,
             "channels": self.channels(table.design.channels, outputs),
         }
+
+
+# --- Actuator descriptions (issue 19): [actuators.<input>], [design] actuators, legacy [simulator.actuators] ---
+
+_LEGACY_SUFFIX = "_time_constant_s"
+
+
+def _actuators(source: str, table: AircraftTable, data: Mapping[str, Any],
+               inputs: tuple[Signal, ...]) -> tuple[Actuator, ...]:
+    """One :class:`Actuator` per input (``"direct"`` where none is described), limits from ``[[inputs]]``."""
+    names = [s.name for s in inputs]
+    for name in table.actuators:
+        if name not in names:
+            raise AircraftFileError(source, f"actuators.{name}", name, f"an input name, one of {names}",
+                                    problem=f"{name!r} is not an input of the aircraft")
+    legacy = _legacy_lags(source, data, names)
+    out = []
+    for signal in inputs:
+        where = f"actuators.{signal.name}"
+        described = table.actuators.get(signal.name)
+        if described is not None and signal.name in legacy:
+            raise AircraftFileError(
+                source, where, msgspec.structs.asdict(described),
+                f"one description: [{where}] (the older simulator.actuators.{signal.name}{_LEGACY_SUFFIX} "
+                f"reads as kind = \"lag\", time_constant_s = ...)",
+                problem=f"the actuator is described twice: here and as "
+                        f"simulator.actuators.{signal.name}{_LEGACY_SUFFIX}",
+            )
+        if described is None:
+            described = (ActuatorTable(kind="lag", time_constant_s=legacy[signal.name]) if signal.name in legacy
+                         else ActuatorTable())
+        try:
+            out.append(Actuator(
+                name=signal.name, kind=described.kind, time_constant_s=described.time_constant_s,
+                natural_frequency_rad_s=described.natural_frequency_rad_s, damping=described.damping,
+                delay_s=described.delay_s, rate_limit_per_s=signal.rate_limit_per_s, min=signal.min,
+                max=signal.max, trim=signal.trim,
+            ))
+        except DesignError as exc:
+            raise AircraftFileError(source, where, msgspec.structs.asdict(described),
+                                    "a lag (time_constant_s), a servo (natural_frequency_rad_s, damping) or direct",
+                                    problem=str(exc)) from exc
+    return tuple(out)
+
+
+def _legacy_lags(source: str, data: Mapping[str, Any], names: list[str]) -> dict[str, float]:
+    """``[simulator.actuators] <input>_time_constant_s`` (the older layout), by input name."""
+    simulator = data.get("simulator", {})
+    table = simulator.get("actuators", {}) if isinstance(simulator, Mapping) else {}
+    if not isinstance(table, Mapping):
+        raise AircraftFileError(source, "simulator.actuators", table, "a table")
+    out = {}
+    for key, value in table.items():
+        name = key[: -len(_LEGACY_SUFFIX)] if key.endswith(_LEGACY_SUFFIX) else None
+        if name not in names:
+            raise AircraftFileError(source, f"simulator.actuators.{key}", value,
+                                    f"one of {[n + _LEGACY_SUFFIX for n in names]}", problem="unknown key")
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0.0 < value < float("inf"):
+            raise AircraftFileError(source, f"simulator.actuators.{key}", value, "a finite number > 0 (seconds)")
+        out[name] = float(value)
+    return out

@@ -133,11 +133,24 @@ def solve_diophantine(
 
 
 def auxiliary_b(t: np.ndarray, p: np.ndarray, psi: np.ndarray, m: np.ndarray, a: np.ndarray, q: float) -> np.ndarray:
-    """``b`` of (7): ``q t m(-s) = p(-s) a + b ψ``, so ``b = (q t m(-s) - p(-s) a) / ψ`` (an exact division)."""
-    numerator = polynomials.add(q * polynomials.multiply(t, polynomials.mirror(m)),
-                                -polynomials.multiply(polynomials.mirror(p), a))
-    b, _ = polynomials.divide(numerator, psi)
-    return b
+    """``b`` of (7): ``q t m(-s) = p(-s) a + b ψ``, ``deg b < deg p`` (10).
+
+    ``b ψ = q t m(-s) - p(-s) a`` is an exact division in exact arithmetic;
+    numerically it is solved as the linear least-squares problem ``T_ψ b =
+    r`` (``T_ψ`` the convolution matrix of ``ψ``), which makes the residual of
+    (7) the smallest the computed ``a`` allows, whatever the spread of ``ψ``'s
+    roots (a long division by ``ψ`` amplifies rounding by its largest root).
+    """
+    numerator = polynomials.trim(polynomials.add(q * polynomials.multiply(t, polynomials.mirror(m)),
+                                                 -polynomials.multiply(polynomials.mirror(p), a)))
+    psi = polynomials.trim(psi)
+    nb = len(numerator) - len(psi) + 1
+    if nb <= 0:
+        return np.zeros(1)
+    T = np.zeros((len(numerator), nb))
+    for k in range(nb):
+        T[k:k + len(psi), k] = psi
+    return polynomials.trim(np.linalg.lstsq(T, numerator, rcond=None)[0])
 
 
 def h2_norm_squared(num: np.ndarray, den: np.ndarray) -> float:

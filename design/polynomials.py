@@ -108,10 +108,11 @@ def deflate(p: Sequence[float] | np.ndarray, factor: Sequence[float] | np.ndarra
     Dividing from the highest power (``numpy.polydiv``) multiplies the
     rounding errors by about ``|r|`` per coefficient for a root ``r`` of the
     factor: stable for ``|r| <= 1``, not for fast roots (a servo pole at
-    200 rad/s loses ~2 digits a coefficient). For a factor whose largest root
-    exceeds 1 in magnitude the division is done on the reversed coefficients
-    (``s^n p(1/s)``, whose roots are ``1/r``), where it is stable. The
-    remainder (zero in exact arithmetic) is discarded.
+    200 rad/s loses ~2 digits a coefficient). So the factor is split by its
+    roots: the part with ``|r| <= 1`` is divided out from the highest power,
+    the part with ``|r| > 1`` on the reversed coefficients (``s^n p(1/s)``,
+    whose roots are ``1/r``), each in its stable direction. The remainders
+    (zero in exact arithmetic) are discarded.
     """
     p = trim(p)
     factor = trim(factor)
@@ -119,10 +120,13 @@ def deflate(p: Sequence[float] | np.ndarray, factor: Sequence[float] | np.ndarra
         return p / factor[0]
     if degree(p) < degree(factor):
         return np.zeros(1)
-    if np.max(np.abs(np.roots(factor))) <= 1.0:
-        return trim(np.polydiv(p, factor)[0], rtol=0.0)
-    reversed_quotient = np.polydiv(p[::-1], factor[::-1])[0]
-    return reversed_quotient[::-1].copy()
+    roots = np.roots(factor)
+    small = from_roots(list(roots[np.abs(roots) <= 1.0]), factor[0])
+    large = from_roots(list(roots[np.abs(roots) > 1.0]))
+    quotient = trim(np.polydiv(p, small)[0], rtol=0.0) if degree(small) else p / small[0]
+    if degree(large):
+        quotient = np.polydiv(quotient[::-1], large[::-1])[0][::-1].copy()
+    return quotient
 
 
 def relative_residual(lhs: Sequence[float] | np.ndarray, rhs: Sequence[float] | np.ndarray) -> float:

@@ -2,9 +2,13 @@
 
 from __future__ import annotations
 
+import json
+from dataclasses import dataclass
+
 import pytest
 
 from design.aircraft_file import Aircraft, builtin_aircraft_path, read_aircraft_file
+from design.controller_file import ControllerFile, controller_document, parse_controller_document
 from design.pipeline import ControllerDesign, design_controller
 
 #: Aircraft files shipped in design/aircraft/ that every design test runs on.
@@ -24,3 +28,17 @@ def designs(aircraft_by_name: dict[str, Aircraft]) -> dict[str, ControllerDesign
 @pytest.fixture(scope="session")
 def paper_design(designs: dict[str, ControllerDesign]) -> ControllerDesign:
     return designs["paper"]
+
+
+@dataclass(frozen=True)
+class PaperController:
+    """The paper's design at 50 Hz as a controller file read back (what the loop and the prediction see)."""
+
+    controller: ControllerFile
+    text: str
+
+
+@pytest.fixture(scope="session")
+def paper(paper_design: ControllerDesign) -> PaperController:
+    text = json.dumps(controller_document(paper_design), sort_keys=True, indent=2)
+    return PaperController(parse_controller_document(text, source="paper-50hz"), text)
