@@ -282,8 +282,11 @@ def balanced(sys: StateSpace, *, shift_rad_s: float = DEFAULT_BALANCE_SHIFT_RAD_
         raise DesignError("balancing: the realization is not minimal (a zero Hankel singular value)")
     root = 1.0 / np.sqrt(hsv)
     T = Lc @ Vt.T * root
-    T_inv = (root[:, None] * U.T) @ Lo.T
-    return StateSpace(A=T_inv @ A @ T, B=T_inv @ B, C=C @ T, D=sys.D.copy()), hsv
+    # T^-1 = Σ^-1/2 Uᵀ L_oᵀ only when L_oᵀ L_c is exactly U Σ Vᵀ; with Hankel singular values
+    # spread over many decades (two integrators and a repeated pole: 1e-9 of the largest) that
+    # formula is no inverse and the "similarity" moves eigenvalues (an integrator to +1e-19 in
+    # the loop). The transform is applied by solving with T instead.
+    return StateSpace(A=np.linalg.solve(T, A @ T), B=np.linalg.solve(T, B), C=C @ T, D=sys.D.copy()), hsv
 
 
 def _psd_sqrt(X: np.ndarray) -> np.ndarray:

@@ -33,6 +33,7 @@ from dataclasses import dataclass
 from itertools import permutations
 
 import numpy as np
+import scipy.linalg
 
 from design import polynomials
 from design.errors import DesignError
@@ -106,9 +107,11 @@ def transfer_matrix(
     numerators: list[np.ndarray] = []
     for i in range(m):
         for j in range(m):
-            shifted = np.real(np.poly(np.linalg.eigvals(F - np.outer(G[:, j], H[i, :]))))
-            num = shifted - delta0
-            num[np.abs(num) <= threshold] = 0.0
+            num = siso_numerator(F, G[:, j], H[i, :], cleanup_rtol=cleanup_rtol)
+            if num is None:
+                shifted = np.real(np.poly(np.linalg.eigvals(F - np.outer(G[:, j], H[i, :]))))
+                num = shifted - delta0
+                num[np.abs(num) <= threshold] = 0.0
             numerators.append(polynomials.trim(num))
     hidden, reduced = polynomials.common_factor([delta0, *numerators], rtol=cancel_rtol)
     delta = reduced[0] / reduced[0][0]
@@ -131,6 +134,43 @@ def transfer_matrix(
         det_G0=_freeze(det_G0),
         hidden_roots=hidden_roots,
     )
+
+
+def siso_numerator(F: np.ndarray, g: np.ndarray, h: np.ndarray, *, cleanup_rtol: float = DEFAULT_CLEANUP_RTOL) -> np.ndarray | None:
+    """``h adj(sI - F) g`` from its zeros and high-frequency gain (None when they do not account for its degree).
+
+    The zeros are the finite generalized eigenvalues of the Rosenbrock pencil
+    ``([[F, g], [h, 0]], diag(I, 0))`` (backward stable, as MATLAB's ``tzero``);
+    the gain is the first Markov parameter ``h F^k g`` not below
+    ``cleanup_rtol`` times ``|h| |F|^k |g|``, and then the numerator has
+    degree ``n - 1 - k``, so exactly that many finite zeros are expected.
+    This is far more accurate than the difference of the two characteristic
+    polynomials of the module docstring (which cancels most of their digits
+    when ``|F|`` is large, as with the Navion's 176 ft/s entries); that
+    difference is the fallback.
+    """
+    n = F.shape[0]
+    markov = g.copy()
+    scale = float(np.linalg.norm(h) * np.linalg.norm(g))
+    norm_F = float(np.linalg.norm(F, 2))
+    for k in range(n):
+        value = float(h @ markov)
+        if scale == 0.0:
+            return np.zeros(1)
+        if abs(value) > cleanup_rtol * scale * norm_F ** k:
+            break
+        markov = F @ markov
+    else:
+        return np.zeros(1)
+    pencil_a = np.block([[F, g[:, None]], [h[None, :], np.zeros((1, 1))]])
+    pencil_b = np.zeros((n + 1, n + 1))
+    pencil_b[:n, :n] = np.eye(n)
+    alpha, beta = scipy.linalg.eig(pencil_a, pencil_b, right=False, homogeneous_eigvals=True)
+    finite = np.abs(beta) > 1e3 * np.finfo(float).eps * np.abs(alpha)
+    zeros = alpha[finite] / beta[finite]
+    if len(zeros) != n - 1 - k:
+        return None
+    return polynomials.from_roots(list(zeros), value)
 
 
 def determinant(P: Sequence[Sequence[np.ndarray]]) -> np.ndarray:
