@@ -3,7 +3,7 @@
 A JSON document (layout in ``docs/CONTRACTS.md``)::
 
     format          "hil-autopilot/controller"
-    format_version  1
+    format_version  2 (files of version 1 still read: no actuators, no assessment)
     sha256          SHA-256 (hex) of the canonical JSON of the document without "sha256"
                     (sorted keys, separators "," and ":", ASCII, no NaN/Infinity)
     software_version, aircraft {name, source, text_sha256}
@@ -15,7 +15,13 @@ A JSON document (layout in ``docs/CONTRACTS.md``)::
     design          plant {F, G, H, state_names, state_units, delta, det_G0}, decoupler,
                     channels [{output, k, n, d, t, q, psi, m, p, a, b, c, J}], tolerances
     predicted       closed-loop poles (designed / hidden, [re, im]), stability, coupling,
-                    step and impulse metrics per channel
+                    step and impulse metrics per channel (of the design model)
+    actuators       (v2) per actuator: name, kind, time_constant_s, natural_frequency_rad_s,
+                    damping, delay_s (design.actuators.Actuator; limits are in "outputs")
+    assessment      (v2) the loop as it flies (design.assessment): verdict, reasons, margins,
+                    disk margins, authority, hidden modes; design.actuators says whether the
+                    design model had the actuators ("in-model") or not ("ignore"), and
+                    design.channels the choices used (with design.added_poles when raised)
 
 Semantics: controller input ``e_i = (setpoint_i - measured_i) / per_model_unit_i``
 (model units); output ``u_j`` is actuator ``j``'s deviation from trim in model
@@ -37,9 +43,11 @@ from typing import TYPE_CHECKING, Annotated, Any, Literal
 import msgspec
 import numpy as np
 
+from design.actuators import Actuator
 from design.aircraft_file import Signal, matrix
+from design.assessment import VERDICTS
 from design.discretize import RATE_RANGE_HZ
-from design.errors import MISSING, ControllerFileError
+from design.errors import MISSING, ControllerFileError, DesignError
 from design.files import (
     Finite,
     NonEmpty,
@@ -54,7 +62,9 @@ if TYPE_CHECKING:
     from design.pipeline import ControllerDesign
 
 FORMAT = "hil-autopilot/controller"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
+#: Versions this software reads (1: before actuators and the assessment).
+READABLE_VERSIONS = (1, 2)
 DISCRETIZATION_METHOD = "tustin"
 #: Relative tolerance of the ``dt_s == 1 / rate_hz`` consistency check.
 DT_CONSISTENCY_RTOL = 1e-9
@@ -120,6 +130,19 @@ class DesignEntry(Table):
     decoupler: list[Any]
     channels: list[dict[str, Any]]
     tolerances: dict[str, Any]
+    actuators: Literal["in-model", "ignore"] = "ignore"
+    added_poles: list[list[float]] = msgspec.field(default_factory=list)
+
+
+class ActuatorDescription(Table):
+    """``actuators[]`` (v2): one actuator's dynamics (:class:`design.actuators.Actuator`); limits are in ``outputs``."""
+
+    name: str
+    kind: Literal["lag", "servo", "direct"]
+    time_constant_s: Positive | None
+    natural_frequency_rad_s: Positive | None
+    damping: Positive | None
+    delay_s: Annotated[float, msgspec.Meta(ge=0.0)]
 
 
 class AircraftEntry(Table):
@@ -145,6 +168,8 @@ class ControllerDocument(Table):
     discrete: DiscreteRealization
     design: DesignEntry
     predicted: dict[str, Any]
+    actuators: list[ActuatorDescription] = msgspec.field(default_factory=list)
+    assessment: dict[str, Any] | None = None
 
 
 @dataclass(frozen=True)
@@ -178,6 +203,8 @@ class ControllerFile:
     aircraft_name: str
     source: str
     document: dict[str, Any]
+    actuators: tuple[Actuator, ...] = ()
+    verdict: str | None = None
 
     @property
     def order(self) -> int:
@@ -235,6 +262,13 @@ def _signal(signal: Signal, *, actuator: bool) -> dict[str, Any]:
     return out
 
 
+_ACTUATOR_FIELDS = ("kind", "time_constant_s", "natural_frequency_rad_s", "damping", "delay_s")
+
+
+def _actuator(actuator: Actuator) -> dict[str, Any]:
+    return {"name": actuator.name, **{k: getattr(actuator, k) for k in _ACTUATOR_FIELDS}}
+
+
 def _metrics(metrics: Any) -> dict[str, Any]:
     return {
         "final": metrics.final,
@@ -253,7 +287,7 @@ def controller_document(design: ControllerDesign) -> dict[str, Any]:
     transfer = design.transfer
     verification = design.verification
     channels = []
-    for choice, channel in zip(aircraft.channels, design.channels):
+    for choice, channel in zip(design.choices or aircraft.channels, design.channels, strict=True):
         channels.append(
             {
                 "output": choice.output,
@@ -300,7 +334,11 @@ def controller_document(design: ControllerDesign) -> dict[str, Any]:
             "decoupler": [[{"num": _poly(e.num), "den": _poly(e.den)} for e in row] for row in design.decoupler],
             "channels": channels,
             "tolerances": dict(design.tolerances),
+            "actuators": design.actuator_mode,
+            "added_poles": [list(p) for p in design.added_poles],
         },
+        "actuators": [_actuator(a) for a in aircraft.actuators],
+        "assessment": design.assessment.as_dict() if design.assessment is not None else None,
         "predicted": {
             "poles_designed": [_complex_list(p) for p in verification.designed_poles],
             "poles_hidden": _complex_list(verification.hidden_poles),
@@ -362,9 +400,9 @@ class _Reader:
         if fmt != FORMAT:
             raise self.fail("format", fmt, repr(FORMAT))
         version = document.get("format_version", MISSING)
-        if version != FORMAT_VERSION:
-            problem = None if version is MISSING else f"got {version!r}, this software reads {FORMAT_VERSION}"
-            raise self.fail("format_version", version, str(FORMAT_VERSION), problem=problem)
+        if version not in READABLE_VERSIONS:
+            problem = None if version is MISSING else f"got {version!r}, this software reads {list(READABLE_VERSIONS)}"
+            raise self.fail("format_version", version, str(list(READABLE_VERSIONS)), problem=problem)
         stated = document.get("sha256", MISSING)
         actual = content_hash(document)
         if stated != actual:
@@ -421,7 +459,37 @@ class _Reader:
             aircraft_name=doc.aircraft.name,
             source=self.source,
             document=document,
+            actuators=self.actuators(doc, outputs),
+            verdict=self.verdict(doc),
         )
+
+    def actuators(self, doc: ControllerDocument, outputs: tuple[Signal, ...]) -> tuple[Actuator, ...]:
+        """``actuators`` (v2): one per output (actuator), with the limits of ``outputs``; none in a v1 file."""
+        if doc.format_version < 2:
+            return ()
+        if len(doc.actuators) != len(outputs):
+            raise self.fail("actuators", len(doc.actuators), f"{len(outputs)} actuators (one per output)")
+        out = []
+        for i, (entry, signal) in enumerate(zip(doc.actuators, outputs, strict=True)):
+            where = f"actuators[{i}]"
+            if entry.name != signal.name:
+                raise self.fail(f"{where}.name", entry.name, f"{signal.name!r} (output {i}, in output order)")
+            try:
+                out.append(Actuator(name=signal.name, **{k: getattr(entry, k) for k in _ACTUATOR_FIELDS},
+                                    rate_limit_per_s=signal.rate_limit_per_s, min=signal.min, max=signal.max,
+                                    trim=signal.trim))
+            except DesignError as exc:
+                raise self.fail(where, msgspec.structs.asdict(entry), "a valid actuator", problem=str(exc)) from exc
+        return tuple(out)
+
+    def verdict(self, doc: ControllerDocument) -> str | None:
+        """``assessment.verdict`` (v2), or None for a file without an assessment."""
+        if doc.assessment is None:
+            return None
+        verdict = doc.assessment.get("verdict", MISSING)
+        if verdict not in VERDICTS:
+            raise self.fail("assessment.verdict", verdict, str(list(VERDICTS)))
+        return verdict
 
 
 def _signal_of(entry: SignalEntry) -> Signal:

@@ -26,12 +26,17 @@ Crossings are bracketed on a logarithmic grid and refined with Brent's method.
 
 Disk margin of the whole ``m × m`` loop (balanced, skew 0; Seiler, Packard &
 Gahinet, "An introduction to disk margins", IEEE CSM 2020): with
-``S = (I + L)^{-1}`` and ``T = L S``,
-``α = 2 / max_ω σ̄(S - T)``; the loop stays stable for simultaneous
-independent gain and phase changes in every channel within the disk, i.e.
-gains in ``[(2 - α)/(2 + α), (2 + α)/(2 - α)]`` and phases within
-``± 2 atan(α / 2)``. ``σ̄`` treats the perturbation as a full matrix, so this
-is a lower bound of the per-channel (diagonal) multiloop disk margin.
+``S = (I + L)^{-1}`` and ``T = L S``, ``α = 2 / max_ω μ(S - T)`` for
+independent (diagonal) perturbations of every channel at once; the loop stays
+stable for simultaneous gain and phase changes in every channel within the
+disk, i.e. gains in ``[(2 - α)/(2 + α), (2 + α)/(2 - α)]`` and phases within
+``± 2 atan(α / 2)``. For ``m = 2`` the D-scaled bound
+``μ = inf_d σ̄(diag(d, 1) M diag(1/d, 1))`` is exact (two complex scalar
+blocks; Packard & Doyle 1993) and has a closed form: ``det M`` does not
+depend on ``d`` and ``‖·‖_F²`` is least, ``|m11|² + |m22|² + 2 |m12 m21|``,
+at ``d² = |m21/m12|``, so ``μ² = (f + sqrt(f² - 4 |det M|²)) / 2`` with
+``f`` that least Frobenius norm squared. For other ``m``, ``σ̄(M)`` (a full
+perturbation: a lower bound of the margin).
 """
 
 from __future__ import annotations
@@ -205,14 +210,24 @@ def _sensitivity_gap(L: np.ndarray) -> np.ndarray:
     return np.linalg.solve(np.swapaxes(eye + L, -1, -2), np.swapaxes(eye - L, -1, -2)).swapaxes(-1, -2)
 
 
+def structured_norm(M: np.ndarray) -> np.ndarray:
+    """``μ`` of each matrix of a stack for diagonal complex perturbations: closed form for 2 × 2, ``σ̄`` otherwise."""
+    if M.shape[-1] != 2:
+        return np.linalg.norm(M, 2, axis=(-2, -1))
+    a, b, c, d = M[..., 0, 0], M[..., 0, 1], M[..., 1, 0], M[..., 1, 1]
+    f = np.abs(a) ** 2 + np.abs(d) ** 2 + 2.0 * np.abs(b * c)
+    det = np.abs(a * d - b * c)
+    return np.sqrt((f + np.sqrt(np.maximum(f * f - 4.0 * det * det, 0.0))) / 2.0)
+
+
 def disk_margin(grid: LoopGrid, *, at: str) -> DiskMargin:
-    """Balanced disk margin of the whole loop broken at ``at`` (module docstring), peak refined by a bounded search."""
+    """Balanced multiloop disk margin of the loop broken at ``at`` (module docstring), peak refined by a bounded search."""
     def peak(x: float) -> float:
         L = loop_transfer(grid.plant, grid.controller, complex(np.exp(1j * x * grid.dt_s)), at=at)
-        return float(np.linalg.norm(_sensitivity_gap(L[None])[0], 2))
+        return float(structured_norm(_sensitivity_gap(L[None]))[0])
 
     w = grid.w
-    values = np.linalg.norm(_sensitivity_gap(grid.L[at]), 2, axis=(1, 2))
+    values = structured_norm(_sensitivity_gap(grid.L[at]))
     k = int(np.argmax(values))
     lo, hi = w[max(k - 1, 0)], w[min(k + 1, len(w) - 1)]
     best = scipy.optimize.minimize_scalar(lambda x: -peak(x), bounds=(lo, hi), method="bounded",

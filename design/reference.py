@@ -138,8 +138,8 @@ def _floats(texts: Sequence[str]) -> np.ndarray:
 def compare_with_reference(design: ControllerDesign) -> tuple[ReferenceRow, ...]:
     """Rows for every printed value in ``design.aircraft.reference`` (empty when there is none)."""
     reference = design.aircraft.reference
-    if not reference:
-        return ()
+    if not reference or design.actuator_mode == "in-model":
+        return ()  # the printed values are of the paper's rigid-body design
     mul, add, mirror = polynomials.multiply, polynomials.add, polynomials.mirror
     rel = polynomials.relative_residual
     aircraft = design.aircraft
@@ -151,7 +151,7 @@ def compare_with_reference(design: ControllerDesign) -> tuple[ReferenceRow, ...]
         den_roots = [float(r) for r in table.get("denominator_roots", [])]
         computed = design.decoupler[i][j]
         gain = computed.num[0]
-        choice = aircraft.channels[j]
+        choice = (design.choices or aircraft.channels)[j]
         printed_num = float(gain_text) * _floats(num_texts)
         printed_den = polynomials.from_roots(den_roots)
         residual = rel(mul(printed_num, choice.d), mul(design.transfer.adj_G0[i][j], [choice.k], choice.n, printed_den))

@@ -1,5 +1,11 @@
 """The design report as plain data (JSON-able): what ``autopilot design`` prints, or prints as ``--json``.
 
+Beside the design itself: the actuators, what the controller file holds,
+the assessment of the loop as it flies (margins, authority, hidden modes,
+verdict; :mod:`design.assessment`) and a companion design (rigid-body vs with
+the actuators), so the paper's printed-vs-computed table stays for its
+rigid-body design whichever design the file holds.
+
 Polynomials are coefficient lists, highest power first; complex numbers are
 ``[re, im]``; metrics are per unit input in model units, with the peak
 actuator use also given in engineering units per engineering unit of step.
@@ -31,13 +37,54 @@ def _complex(values: np.ndarray) -> list[list[float]]:
     return [[float(z.real), float(z.imag)] for z in sorted(values, key=lambda z: (z.real, z.imag))]
 
 
-def design_report(design: ControllerDesign) -> dict[str, Any]:
-    """Everything ``autopilot design`` reports about ``design`` (a :class:`design.pipeline.ControllerDesign`)."""
+def _actuators(design: ControllerDesign) -> list[dict[str, Any]]:
+    return [
+        {"name": a.name, "kind": a.kind, "time_constant_s": a.time_constant_s,
+         "natural_frequency_rad_s": a.natural_frequency_rad_s, "damping": a.damping, "delay_s": a.delay_s,
+         "rate_limit_per_s": a.rate_limit_per_s, "min": a.min, "max": a.max, "trim": a.trim}
+        for a in design.aircraft.actuators
+    ]
+
+
+def holds(design: ControllerDesign) -> str:
+    """What the controller file of ``design`` holds, in words."""
+    if design.actuator_mode == "in-model":
+        raised = " with fast poles added to d_j" if any(design.added_poles) else ""
+        return f"the design with the actuators in the model{raised}"
+    dynamics = any(a.order for a in design.aircraft.actuators)
+    return "the rigid-body design (actuators ignored in the design model)" if dynamics else "the design (no actuator dynamics described)"
+
+
+def companion_summary(design: ControllerDesign | None, error: str | None = None) -> dict[str, Any] | None:
+    """The other design (rigid vs with actuators) shown beside the one the controller file holds."""
+    if design is None:
+        return None if error is None else {"error": error}
+    a = design.assessment
+    return {
+        "holds": holds(design),
+        "actuator_mode": design.actuator_mode,
+        "added_poles": [list(p) for p in design.added_poles],
+        "designed_poles": [_complex(p) for p in design.verification.designed_poles],
+        "pole_match_error": design.verification.pole_match_error,
+        "residuals": [{"(6)": c.residual_6, "(7)": c.residual_7, "(11)": c.residual_11} for c in design.channels],
+        "assessment": a.as_dict() if a is not None else None,
+        "reference": [asdict(row) for row in compare_with_reference(design)],
+    }
+
+
+def design_report(design: ControllerDesign, *, companion: dict[str, Any] | None = None) -> dict[str, Any]:
+    """Everything ``autopilot design`` reports about ``design`` (a :class:`design.pipeline.ControllerDesign`).
+
+    ``companion`` (:func:`companion_summary`) is the other design, shown
+    beside it: the rigid-body one for the printed-vs-computed table when
+    ``design`` has the actuators in the model, or the one with the actuators
+    when ``design`` ignores them.
+    """
     aircraft = design.aircraft
     transfer = design.transfer
     v = design.verification
     channels = []
-    for i, (choice, ch) in enumerate(zip(aircraft.channels, design.channels)):
+    for i, (choice, ch) in enumerate(zip(design.choices or aircraft.channels, design.channels)):
         out_sig = aircraft.outputs[i]
         step = v.step[i]
         channels.append(
@@ -52,6 +99,8 @@ def design_report(design: ControllerDesign) -> dict[str, Any]:
                 "t": _poly(ch.plant.t),
                 "cancelled": _poly(ch.plant.cancelled),
                 "cancelled_roots": _roots(ch.plant.cancelled),
+                "t_shared_roots": _roots(ch.plant.t_shared),
+                "added_poles": list(design.added_poles[i]) if design.added_poles else [],
                 "p": _poly(ch.p),
                 "p_roots": _roots(ch.p),
                 "a": _poly(ch.a),
@@ -109,4 +158,10 @@ def design_report(design: ControllerDesign) -> dict[str, Any]:
             "coupling_per_unit_step": v.coupling,
         },
         "reference": reference,
+        "actuators": _actuators(design),
+        "design_model": {"actuators": design.actuator_mode, "states": int(design.plant_F.shape[0])
+                         if design.plant_F is not None else int(aircraft.F.shape[0])},
+        "controller_file_holds": holds(design),
+        "assessment": design.assessment.as_dict() if design.assessment is not None else None,
+        "companion": companion,
     }

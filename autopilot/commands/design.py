@@ -22,17 +22,54 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", metavar="PATH", help="write the controller file (JSON) here")
     parser.add_argument("--force", action="store_true", help="replace an existing --out file")
     parser.add_argument("--json", action="store_true", help="print the report as JSON instead of text")
+    parser.add_argument("--actuators", choices=["in-model", "ignore"], default=None,
+                        help="design with the actuators' lags/servos in the model or not (default: the file's "
+                             "[design] actuators, itself in-model)")
+    parser.add_argument("--raise-degrees", action="store_true",
+                        help="when N(s) would be improper, add fast poles to d_j (a decade above the fastest actuator pole)")
+    parser.add_argument("--strict", action="store_true",
+                        help="refuse (exit 1) when a reference step saturates an actuator or the verdict is 'do not fly'")
+    parser.add_argument("--loop-delay-ms", type=float, default=0.0,
+                        help="the loop's own delay (telemetry to command, sensor delays), subtracted from the delay margins")
+    for name, default in (("cleanup-rtol", "1e-10"), ("cancel-rtol", "1e-8"), ("minreal-rtol", "1e-9"), ("pole-rtol", "1e-8")):
+        parser.add_argument(f"--{name}", type=float, default=None, help=f"design tolerance (default {default})")
+
+
+def _companion(aircraft: Any, design: Any, settings: dict[str, Any]) -> dict[str, Any] | None:
+    """The other design: rigid-body (for a printed-values table) or with the actuators (when they were ignored)."""
+    from design.errors import DesignError
+    from design.pipeline import design_controller
+    from design.report import companion_summary
+
+    if design.actuator_mode == "in-model" and aircraft.reference:
+        other = {"actuators": "ignore", "raise_degrees": False}
+    elif design.actuator_mode == "ignore" and any(a.order for a in aircraft.actuators):
+        other = {"actuators": "in-model", "raise_degrees": True}
+    else:
+        return None
+    try:
+        return companion_summary(design_controller(aircraft, **{**settings, **other}))
+    except DesignError as exc:
+        return companion_summary(None, f"{other['actuators']}: {exc}")
 
 
 def run(args: argparse.Namespace) -> int:
     from design.aircraft_file import builtin_aircraft_path, read_aircraft_file
+    from design.assessment import AssessmentOptions
     from design.controller_file import controller_document, write_controller_file
+    from design.errors import DesignError
     from design.pipeline import design_controller
     from design.report import design_report
 
     aircraft = read_aircraft_file(args.file if args.file else builtin_aircraft_path("paper"))
-    design = design_controller(aircraft, rate_hz=args.rate_hz, prewarp_rad_s=args.prewarp_rad_s)
-    report = design_report(design)
+    tolerances = {k: getattr(args, k) for k in ("cleanup_rtol", "cancel_rtol", "minreal_rtol", "pole_rtol")
+                  if getattr(args, k) is not None}
+    settings = {"rate_hz": args.rate_hz, "prewarp_rad_s": args.prewarp_rad_s, "raise_degrees": args.raise_degrees,
+                "assessment": AssessmentOptions(loop_delay_s=args.loop_delay_ms / 1e3, strict=args.strict), **tolerances}
+    design = design_controller(aircraft, actuators=args.actuators, **settings)
+    if args.strict and design.assessment.verdict == "do not fly":
+        raise DesignError("strict: the verdict is 'do not fly': " + "; ".join(design.assessment.reasons))
+    report = design_report(design, companion=_companion(aircraft, design, settings))
     document = controller_document(design)
     report["controller_file"] = {"sha256": document["sha256"], "path": None}
     if args.out:
@@ -154,15 +191,97 @@ def format_report(report: dict[str, Any]) -> str:
     cf = report["controller_file"]
     where = f"written to {cf['path']}" if cf["path"] else "not written (use --out PATH)"
     add(f"  controller file sha256 {cf['sha256']}, {where}")
-    if report["reference"]:
+    add(f"  the controller file holds {report['controller_file_holds']}")
+    _reference_table(lines, report["reference"], "Printed (paper) vs computed (this design)")
+    _companion_lines(lines, report.get("companion"))
+    _actuator_lines(lines, report)
+    _assessment_lines(lines, report["assessment"], report["dt_s"])
+    return "\n".join(lines) + "\n"
+
+
+def _reference_table(lines: list[str], reference: list[dict[str, Any]], title: str) -> None:
+    add = lines.append
+    if reference:
         add("")
-        add("Printed (paper) vs computed")
+        add(title)
         add(f"  {'quantity':36s} {'printed':>12s} {'computed':>14s} {'digits':>7s}  residual of the equation it should satisfy")
-        for row in report["reference"]:
+        for row in reference:
             digits = f"{row['agreeing_digits']}/{row['printed_digits']}" if row["printed_digits"] else ("ok" if row["agrees"] else "no")
             verdict = "" if row["agrees"] else f"DIFFERS: {row['equation']} residual {_sci(row['residual'])}"
             computed = f"{row['computed']:.6g}" if row["printed_digits"] else ""
             add(f"  {row['quantity']:36s} {row['printed']:>12s} {computed:>14s} {digits:>7s}  {verdict}")
-        agree = sum(1 for r in report["reference"] if r["agrees"])
-        add(f"  {agree} of {len(report['reference'])} printed values agree to >= 3 significant digits (or all printed digits)")
-    return "\n".join(lines) + "\n"
+        agree = sum(1 for r in reference if r["agrees"])
+        add(f"  {agree} of {len(reference)} printed values agree to >= 3 significant digits (or all printed digits)")
+
+
+def _companion_lines(lines: list[str], companion: dict[str, Any] | None) -> None:
+    add = lines.append
+    if not companion:
+        return
+    add("")
+    if "error" in companion:
+        add(f"Beside it, the other design could not be made: {companion['error']}")
+        return
+    add(f"Beside it (not in the controller file): {companion['holds']}")
+    if any(companion["added_poles"]):
+        add(f"  fast poles added to d_j (and t_j): {companion['added_poles']} rad/s")
+    for i, (poles, res) in enumerate(zip(companion["designed_poles"], companion["residuals"])):
+        add(f"  channel {i + 1}: designed poles {_roots(poles)}; residuals " + ", ".join(f"{k} {v:.1e}" for k, v in res.items()))
+    add(f"  designed poles found to {_sci(companion['pole_match_error'])} (relative)")
+    if companion["assessment"]:
+        add(f"  verdict for it: {companion['assessment']['verdict'].upper()}")
+    _reference_table(lines, companion["reference"], "Printed (paper) vs computed (the paper's rigid-body design)")
+
+
+def _actuator_lines(lines: list[str], report: dict[str, Any]) -> None:
+    add = lines.append
+    add("")
+    add(f"Actuators (design model: {report['design_model']['actuators']}, {report['design_model']['states']} states)")
+    for a in report["actuators"]:
+        if a["kind"] == "lag":
+            dyn = f"first-order lag {a['time_constant_s']:g} s"
+        elif a["kind"] == "servo":
+            dyn = f"servo {a['natural_frequency_rad_s']:g} rad/s, zeta {a['damping']:g}"
+        else:
+            dyn = "no dynamics described"
+        rate = "none" if a["rate_limit_per_s"] is None else f"{a['rate_limit_per_s']:g}/s"
+        add(f"  {a['name']:10s} {dyn}; delay {a['delay_s'] * 1e3:g} ms; limits [{a['min']:g}, {a['max']:g}], "
+            f"trim {a['trim']:g}, rate limit {rate}")
+
+
+def _num(x: float | None, fmt: str = ".3g") -> str:
+    return "inf" if x is None else format(x, fmt)
+
+
+def _assessment_lines(lines: list[str], a: dict[str, Any] | None, dt_s: float) -> None:
+    add = lines.append
+    if not a:
+        return
+    add("")
+    add(f"The loop as it flies (sampled, with the actuators): spectral radius {a['spectral_radius']:.6f} "
+        f"({'stable' if a['stable'] else 'UNSTABLE'}); loop delay {a['loop_delay_s'] * 1e3:g} ms")
+    add(f"  {'broken at':10s} {'channel':10s} {'GM dB':>8s} {'at rad/s':>9s} {'PM deg':>8s} {'at rad/s':>9s} "
+        f"{'DM ms':>8s} {'ticks':>6s} {'left ms':>8s}")
+    for m in a["margins"]:
+        add(f"  plant {m['where']:6s} {m['channel']:10s} {_num(m['gain_margin_db']):>8s} {_num(m['phase_crossover_rad_s']):>9s} "
+            f"{_num(m['phase_margin_deg']):>8s} {_num(m['gain_crossover_rad_s']):>9s} "
+            f"{_num(None if m['delay_margin_s'] is None else m['delay_margin_s'] * 1e3):>8s} "
+            f"{_num(m['delay_margin_ticks']):>6s} {_num(None if m['delay_margin_left_s'] is None else m['delay_margin_left_s'] * 1e3):>8s}")
+    for d in a["disk"]:
+        add(f"  disk margin at the plant {d['where']}: alpha {d['alpha']:.3g} (gain x{d['gain_low']:.3g}..x{_num(d['gain_high'])}, "
+            f"phase +-{d['phase_margin_deg']:.3g} deg, every channel at once)")
+    for au in a["authority"]:
+        add(f"  authority, {au['step_eng']:.4g} {au['unit']} step on {au['output']}: largest linear step "
+            f"{au['largest_linear_step_eng']:.3g} {au['unit']}{'  SATURATES' if au['saturates'] else ''}")
+        for dm in au["demands"]:
+            rate = "none" if dm["rate_limit_per_s"] is None else f"{dm['rate_limit_per_s']:g}"
+            add(f"    {dm['actuator']:10s} peak +{dm['peak_up']:.3g}/-{dm['peak_down']:.3g} {dm['unit']} (headroom "
+                f"+{dm['headroom_up']:.3g}/-{dm['headroom_down']:.3g}), peak rate {dm['peak_rate_per_s']:.3g}/s (limit {rate})")
+    for h in a["hidden_modes"]:
+        flags = ", ".join(f for f, on in (("SLOW", h["slow"]), ("LIGHTLY DAMPED", h["lightly_damped"])) if on)
+        add(f"  hidden mode {_roots([h['pole']])}: zeta {h['damping']:.3g}, time constant {_num(h['time_constant_s'])} s"
+            + (f"  {flags}" if flags else ""))
+    add("")
+    add(f"Verdict: {a['verdict'].upper()}" + ("" if a["reasons"] else " (no reason found against it)"))
+    for r in a["reasons"]:
+        add(f"  - {r}")

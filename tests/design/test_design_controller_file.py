@@ -64,7 +64,7 @@ def _edited(document: dict, edit) -> str:
     ("edit", "needle"),
     [
         (lambda d: d["discrete"]["A"][0].__setitem__(0, 0.5), r"sha256: file says .* but its content hashes to"),
-        (lambda d: d.__setitem__("format_version", 2), r"format_version: got 2, this software reads 1"),
+        (lambda d: d.__setitem__("format_version", 3), r"format_version: got 3, this software reads \[1, 2\]"),
         (lambda d: d.__setitem__("format", "other"), r"format: got 'other'"),
         (lambda d: d.pop("sha256"), r"sha256: missing"),
     ],
@@ -133,3 +133,29 @@ def test_output_disturbance_and_initial_state_enter_the_loop(tmp_path: Path, pap
     assert_allclose(from_x0.y_model[0], [0.0, 0.02])
     with pytest.raises(DesignError, match=r"setpoints_model: shape \(5,\), expected \(N, 2\)"):
         simulate_sampled_loop(controller, np.zeros(5))
+
+
+def test_version_1_files_still_read(paper_document) -> None:
+    """A file as version 1 wrote it (no actuators, no assessment, no design.actuators) reads, without them."""
+    doc = json.loads(json.dumps(paper_document))
+    for key in ("actuators", "assessment", "sha256"):
+        doc.pop(key)
+    for key in ("actuators", "added_poles"):
+        doc["design"].pop(key)
+    doc["format_version"] = 1
+    doc["sha256"] = content_hash(doc)
+    old = parse_controller_document(json.dumps(doc), source="v1.json")
+    assert old.format_version == 1 and old.actuators == () and old.verdict is None
+    assert np.array_equal(old.A, parse_controller_document(json.dumps(paper_document), source="v2.json").A)
+
+
+def test_version_2_carries_the_actuators_the_verdict_and_the_assessment(paper_document) -> None:
+    new = parse_controller_document(json.dumps(paper_document), source="v2.json")
+    assert new.format_version == 2
+    assert [(a.name, a.kind, a.time_constant_s) for a in new.actuators] == [("elevator", "lag", 0.05), ("throttle", "lag", 0.8)]
+    assert new.actuators[0].rate_limit_per_s == 1.0 and new.actuators[1].max == 1.0
+    assert new.verdict == paper_document["assessment"]["verdict"] == "fly with care"
+    assert paper_document["design"]["actuators"] == "ignore"  # the paper's rigid-body design, as the file says
+    margins = paper_document["assessment"]["margins"]
+    assert {(m["where"], m["channel"]) for m in margins} == {("input", "elevator"), ("input", "throttle"),
+                                                          ("output", "airspeed"), ("output", "pitch")}

@@ -131,3 +131,23 @@ def test_disk_margin_of_a_siso_loop_is_the_distance_formula() -> None:
     brute = 2.0 / np.max(np.abs((1 - l) / (1 + l)))  # a grid peak is below the true one: brute >= alpha
     assert dm.alpha <= brute * (1 + 1e-12)
     assert dm.alpha == pytest.approx(brute, rel=1e-3)
+
+
+def test_two_by_two_structured_norm_is_the_best_diagonal_scaling() -> None:
+    """Closed form of inf_d sigma_max(diag(d,1) M diag(1/d,1)) against a numerical search over log d."""
+    import scipy.optimize
+
+    from design.margins import structured_norm
+
+    rng = np.random.default_rng(19)
+    for _ in range(20):
+        M = rng.normal(size=(2, 2)) + 1j * rng.normal(size=(2, 2))
+        M[0, 1] *= 10.0 ** rng.uniform(-3, 3)
+
+        def scaled(logd: float) -> float:
+            D = np.diag([np.exp(logd), 1.0])
+            return float(np.linalg.norm(D @ M @ np.linalg.inv(D), 2))
+
+        best = scipy.optimize.minimize_scalar(scaled, bounds=(-20, 20), method="bounded", options={"xatol": 1e-10})
+        assert structured_norm(M[None])[0] == pytest.approx(best.fun, rel=1e-7)
+        assert structured_norm(M[None])[0] <= np.linalg.norm(M, 2) * (1 + 1e-12)
