@@ -38,3 +38,31 @@ def test_bad_rate_and_bad_file_exit_with_an_error(tmp_path: Path, capsys) -> Non
     bad.write_text(builtin_aircraft_path("paper").read_text().replace("q = 50.0", "q = -1.0", 1))
     assert main(["design", str(bad)]) == 2
     assert "bad.toml: design.channels[0].q: got -1.0; allowed: a finite number > 0 (the output weight" in capsys.readouterr().err
+
+
+GA = Path(__file__).parent / "data" / "ga_slow_engine.toml"
+
+
+def test_verdicts_of_the_slow_engine_case_on_the_command_line(capsys) -> None:
+    # Designed with the engine lag in the model (the file's default) N would be improper: the CLI says by how much.
+    assert main(["design", str(GA)]) == 2
+    assert "the lowest that works is 4" in capsys.readouterr().err
+    assert main(["design", str(GA), "--actuators", "ignore"]) == 0
+    out = capsys.readouterr().out
+    assert "Verdict: DO NOT FLY" in out and "UNSTABLE" in out
+    assert "Beside it (not in the controller file): the design with the actuators in the model" in out
+    assert main(["design", str(GA), "--actuators", "ignore", "--strict"]) == 2
+    assert "strict: the verdict is 'do not fly'" in capsys.readouterr().err
+    assert main(["design", str(GA), "--raise-degrees", "--loop-delay-ms", "20", "--pole-rtol", "1e-9"]) == 0
+    out = capsys.readouterr().out
+    assert "Verdict: FLY WITH CARE" in out and "loop delay 20 ms" in out
+    assert "the controller file holds the design with the actuators in the model with fast poles added" in out
+
+
+def test_paper_report_keeps_the_printed_table_and_says_what_the_file_holds(capsys) -> None:
+    assert main(["design", "--actuators", "in-model", "--raise-degrees"]) == 0
+    out = capsys.readouterr().out
+    assert "the controller file holds the design with the actuators in the model" in out
+    assert "Beside it (not in the controller file): the rigid-body design" in out
+    assert "Printed (paper) vs computed (the paper's rigid-body design)" in out
+    assert "\nVerdict: FLY WITH CARE" in out
