@@ -99,11 +99,16 @@ class ActuatorDemand:
 
 @dataclass(frozen=True)
 class ChannelAuthority:
-    """Authority for a step of ``step_eng`` on ``output``; ``largest_linear_step_eng`` stays inside every limit."""
+    """Authority for a step of ``step_eng`` on ``output``; ``largest_linear_step_eng`` stays inside every limit.
+
+    The peaks are over ``ticks`` ticks from the step (the verification's horizon, 10 slowest designed
+    time constants, at most :data:`MAX_STEP_TICKS`).
+    """
 
     output: str
     unit: str
     step_eng: float
+    ticks: int
     demands: tuple[ActuatorDemand, ...]
     largest_linear_step_eng: float
     saturates: bool
@@ -212,7 +217,7 @@ def authority(design: ControllerDesign, plant: Any, options: AssessmentOptions) 
                 rate_limit_per_s=act.rate_limit_per_s, linear_fraction=min(ratios),
             ))
         largest = step * min(d.linear_fraction for d in demands)
-        out.append(ChannelAuthority(output=signal.name, unit=signal.unit, step_eng=step, demands=tuple(demands),
+        out.append(ChannelAuthority(output=signal.name, unit=signal.unit, step_eng=step, ticks=ticks, demands=tuple(demands),
                                     largest_linear_step_eng=largest, saturates=largest < step))
     return tuple(out)
 

@@ -10,8 +10,15 @@ a zero-order hold over ``dt_s`` (:func:`design.discretize.zoh`); per tick
 3. ``u_k = C z_k + D e_k``, ``z_{k+1} = A z_k + B e_k`` (the controller file's discrete realization),
 4. the plant advances one period with ``u_k`` held: ``x_{k+1} = Φ x_k + Γ u_k``.
 
-No saturation, rate limit or anti-windup: this is the model the loop must
-reproduce while it stays inside its limits.
+No saturation, rate limit or anti-windup: this is the ideal (paper) loop,
+the model the loop must reproduce while it stays inside its limits and while
+the actuators are ideal.
+
+:func:`simulate_flown_loop` is the loop as it flies: the same steps, but the
+command comes from :class:`design.law.ControlLaw` (the very code the bridge
+runs: rate and position limits, anti-windup), and the plant is the sampled
+plant with the controller file's actuators (lags, servos, transport delays)
+and the loop's own delay (:func:`design.loop.sampled_plant`).
 
 Two ways to compute it: :func:`simulate_sampled_loop` steps it tick by tick
 in Python and returns every signal (about 4 s for an hour at 100 Hz);
@@ -34,6 +41,12 @@ import scipy.linalg
 from design.controller_file import ControllerFile
 from design.discretize import zoh
 from design.errors import DesignError
+from design.law import ControlLaw
+from design.loop import sampled_plant
+
+#: Labels of the two predictions, for plots and summaries.
+IDEAL_LABEL = "ideal (paper): linear, no actuators, no limits"
+FLOWN_LABEL = "as flown: actuators, limits, anti-windup, loop delay"
 
 
 @dataclass(frozen=True)
@@ -107,6 +120,70 @@ def simulate_sampled_loop(
     return SampledResponse(
         t_s=np.arange(steps) * controller.dt_s, y_model=ys, u_model=us, e_model=es, x_plant=xs
     )
+
+
+@dataclass(frozen=True)
+class FlownResponse:
+    """:class:`SampledResponse` of the loop as it flies, plus the command the law clipped (``saturated``, per actuator)."""
+
+    response: SampledResponse
+    saturated: np.ndarray
+    label: str = FLOWN_LABEL
+
+
+def simulate_flown_loop(
+    controller: ControllerFile,
+    setpoints_model: np.ndarray,
+    *,
+    loop_delay_s: float = 0.0,
+    anti_windup: str = "conditioning",
+    anti_windup_gain: float = 1.0,
+    output_disturbance_model: np.ndarray | None = None,
+) -> FlownResponse:
+    """The loop as it flies for ``N`` ticks from trim (module docstring); model units in and out.
+
+    ``u_model`` is the command the law sent (limited), as a deviation from
+    trim; ``x_plant`` the rigid plant's states (without the actuator and
+    delay states). ``anti_windup`` and ``anti_windup_gain`` are the law's
+    (:class:`design.law.ControlLaw`); ``loop_delay_s`` (default 0) is added to
+    every actuator's delay. A version 1 controller file has no actuator
+    description: its actuators are then ideal.
+    """
+    r = np.asarray(setpoints_model, dtype=float)
+    m = len(controller.inputs)
+    if r.ndim != 2 or r.shape[1] != m:
+        raise DesignError(f"setpoints_model: shape {r.shape}, expected (N, {m})")
+    steps = r.shape[0]
+    w = np.zeros((steps, m)) if output_disturbance_model is None else _as_2d(
+        "output_disturbance_model", output_disturbance_model, steps, m
+    )
+    plant = sampled_plant(controller.plant_F, controller.plant_G, controller.plant_H, controller.actuators,
+                          controller.dt_s, extra_delay_s=loop_delay_s)
+    outs = controller.outputs
+    law = ControlLaw(
+        A=controller.A, B=controller.B, C=controller.C, D=controller.D, dt_s=controller.dt_s,
+        input_per_model_unit=[s.per_model_unit for s in controller.inputs], output_trim=[s.trim for s in outs],
+        output_per_model_unit=[s.per_model_unit for s in outs], output_min=[s.min for s in outs],
+        output_max=[s.max for s in outs], output_rate_limit_per_s=[s.rate_limit_per_s for s in outs],
+        anti_windup=anti_windup, anti_windup_gain=anti_windup_gain,
+    )
+    y_trim = np.array([s.trim for s in controller.inputs])
+    y_scale = np.array([s.per_model_unit for s in controller.inputs])
+    u_trim = np.array([s.trim for s in outs])
+    u_scale = np.array([s.per_model_unit for s in outs])
+    n = controller.plant_F.shape[0]
+    x = np.zeros(plant.order)
+    ys, us, es, xs = (np.empty((steps, k)) for k in (m, len(outs), m, n))
+    saturated = np.zeros((steps, len(outs)), dtype=bool)
+    for k in range(steps):
+        y = plant.C @ x + w[k]
+        error = law.error_model(y_trim + y_scale * r[k], y_trim + y_scale * y)
+        step = law.step(error)
+        u = (np.array(step.command) - u_trim) / u_scale
+        ys[k], us[k], es[k], xs[k], saturated[k] = y, u, error, x[:n], step.saturated
+        x = plant.A @ x + plant.B @ u
+    response = SampledResponse(t_s=np.arange(steps) * controller.dt_s, y_model=ys, u_model=us, e_model=es, x_plant=xs)
+    return FlownResponse(response=response, saturated=saturated)
 
 
 def sampled_loop_outputs(
