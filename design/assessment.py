@@ -200,7 +200,7 @@ def authority(design: ControllerDesign, plant: Any, options: AssessmentOptions) 
     out = []
     for i, signal in enumerate(aircraft.outputs):
         step = options.steps_eng[i] if options.steps_eng else default_step(signal.unit)
-        ticks = min(MAX_STEP_TICKS, int(math.ceil(design.verification.step[i].horizon_s / design.dt_s)) + 1)
+        ticks = min(MAX_STEP_TICKS, math.ceil(design.verification.step[i].horizon_s / design.dt_s) + 1)
         u = _step_commands(plant, design.discrete, i, step / signal.per_model_unit, ticks)
         demands = []
         for j, act in enumerate(aircraft.inputs):
@@ -237,7 +237,7 @@ def _verdict(stable: bool, radius: float, margins: tuple[LoopMargins, ...], disk
             care.append(f"{tag}: gain margin {mg.gain_margin_db:.3g} dB < {o.min_gain_margin_db:g} dB")
         if abs(mg.phase_margin_deg) < o.min_phase_margin_deg:
             care.append(f"{tag}: phase margin {mg.phase_margin_deg:.3g} deg < {o.min_phase_margin_deg:g} deg")
-        if 0.0 < mg.delay_margin_left_s and mg.delay_margin_left_ticks < o.min_delay_margin_ticks:
+        if mg.delay_margin_left_s > 0.0 and mg.delay_margin_left_ticks < o.min_delay_margin_ticks:
             care.append(f"{tag}: delay margin left {mg.delay_margin_left_ticks:.3g} ticks < {o.min_delay_margin_ticks:g}")
     for dm in disk:
         if dm.alpha < o.min_disk_alpha:

@@ -85,9 +85,28 @@ class ControlLaw:
     """
 
     __slots__ = (
-        "_C", "_D", "_L", "_AB", "_n", "dt_s", "_in_scale", "_trim", "_scale", "_lo", "_hi",
-        "_step_max", "_d_rows", "_x", "_last", "_pending", "_pre", "_lo_now", "_hi_now", "n_inputs", "n_outputs",
+        "_AB",
+        "_C",
+        "_D",
+        "_L",
+        "_d_rows",
+        "_hi",
+        "_hi_now",
+        "_in_scale",
+        "_last",
+        "_lo",
+        "_lo_now",
+        "_n",
+        "_pending",
+        "_pre",
+        "_scale",
+        "_step_max",
+        "_trim",
         "_two",
+        "_x",
+        "dt_s",
+        "n_inputs",
+        "n_outputs",
     )
 
     def __init__(

@@ -135,26 +135,26 @@ def _roots_between(f: Callable[[float], float], w: np.ndarray, values: np.ndarra
 
 
 def siso_margins(
-    l: Callable[[float], complex], w: np.ndarray, values: np.ndarray
+    loop: Callable[[float], complex], w: np.ndarray, values: np.ndarray
 ) -> tuple[float, float, float, float, float]:
     """``(gain margin, phase crossover ω, phase margin deg, gain crossover ω, delay margin s)`` of ``l(ω)``.
 
-    ``values`` is ``l`` on the grid ``w`` (rad/s), which brackets the
-    crossings; each is refined with ``l`` itself. The delay margin at a gain
+    ``values`` is ``loop`` on the grid ``w`` (rad/s), which brackets the
+    crossings; each is refined with ``loop`` itself. The delay margin at a gain
     crossover is the phase margin wrapped to ``[0°, 360°)`` over ``ω_c`` (a
     delay only adds lag), the smallest over the crossovers.
     """
-    phase_f = lambda x: float(np.angle(-l(x)))  # noqa: E731  (zero where l is real and negative)
-    crossings = [x for x in _roots_between(phase_f, w, np.angle(-values)) if l(x).real < 0.0]
-    gain_margins = [1.0 / abs(l(x)) for x in crossings]
+    phase_f = lambda x: float(np.angle(-loop(x)))  # noqa: E731  (zero where l is real and negative)
+    crossings = [x for x in _roots_between(phase_f, w, np.angle(-values)) if loop(x).real < 0.0]
+    gain_margins = [1.0 / abs(loop(x)) for x in crossings]
     if gain_margins:
         k = int(np.argmin([abs(math.log(g)) for g in gain_margins]))
         gm, w_pc = gain_margins[k], crossings[k]
     else:
         gm, w_pc = math.inf, math.nan
-    mag_f = lambda x: abs(l(x)) - 1.0  # noqa: E731
+    mag_f = lambda x: abs(loop(x)) - 1.0  # noqa: E731
     gain_crossings = _roots_between(mag_f, w, np.abs(values) - 1.0)
-    phase_margins = [float(np.remainder(np.degrees(np.angle(l(x))), 360.0) - 180.0) for x in gain_crossings]
+    phase_margins = [float(np.remainder(np.degrees(np.angle(loop(x))), 360.0) - 180.0) for x in gain_crossings]
     if phase_margins:
         k = int(np.argmin(np.abs(phase_margins)))
         pm, w_gc = phase_margins[k], gain_crossings[k]
@@ -191,10 +191,10 @@ def loop_margins(grid: LoopGrid, *, at: str, channel: int, name: str, loop_delay
     """:class:`LoopMargins` of channel ``channel`` broken at the plant ``at`` ("input" or "output")."""
     dt_s = grid.dt_s
 
-    def l(x: float) -> complex:
+    def loop(x: float) -> complex:
         return loop_at_a_time(loop_transfer(grid.plant, grid.controller, complex(np.exp(1j * x * dt_s)), at=at), channel)
 
-    gm, w_pc, pm, w_gc, dm = siso_margins(l, grid.w, loop_at_a_time(grid.L[at], channel))
+    gm, w_pc, pm, w_gc, dm = siso_margins(loop, grid.w, loop_at_a_time(grid.L[at], channel))
     left = dm - loop_delay_s
     return LoopMargins(
         where=at, channel=name, gain_margin=gm, gain_margin_db=20.0 * math.log10(gm) if gm > 0 else -math.inf,

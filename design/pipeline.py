@@ -29,9 +29,9 @@ from design import polynomials
 from design.actuators import actuator_poles, augment_plant, has_dynamics
 from design.aircraft_file import Aircraft, ChannelChoice
 from design.assessment import AssessmentOptions, assess
-from design.degrees import DEFAULT_FAST_POLE_FACTOR, added_pole_roots, degree_shortfall, fast_pole_rad_s, raise_degrees
 from design.channel import ChannelDesign, design_channel
 from design.decoupling import DecouplerEntry, decoupled_channels, decoupler
+from design.degrees import DEFAULT_FAST_POLE_FACTOR, added_pole_roots, degree_shortfall, fast_pole_rad_s, raise_degrees
 from design.discretize import check_rate, tustin
 from design.errors import DesignError
 from design.statespace import DEFAULT_MINREAL_RTOL, StateSpace, controller_realization
@@ -180,9 +180,8 @@ def design_controller(
         For a rate outside 10..400 Hz, an unknown tolerance, a singular plant,
         broken assumption (ii), an improper ``N`` (unless ``raise_degrees``),
         an unstable closed loop of the design model, or a closed loop whose
-        poles are not the designed ones plus the plant's (verification failed).
-        A loop that is stable as designed but not with the actuators is *not*
-        refused: its assessment says "do not fly".
+        poles are not the designed ones plus the plant's (verification failed). A loop stable as
+        designed but not with the actuators is *not* refused: its assessment says "do not fly".
     """
     rate_hz = check_rate(rate_hz)
     tol = _tolerances(tolerances)
@@ -190,22 +189,29 @@ def design_controller(
     transfer = transfer_matrix(F, G, H, cleanup_rtol=tol["cleanup_rtol"], cancel_rtol=tol["cancel_rtol"])
     choices, added = _choices(aircraft, transfer, F, raise_to_proper=raise_degrees, factor=fast_pole_factor,
                               cancel_rtol=tol["cancel_rtol"], mode=mode)
-    entries = decoupler(transfer, choices, cancel_rtol=tol["cancel_rtol"])
+    channels, continuous, discrete = _regulator(transfer, choices, tol, 1.0 / rate_hz, prewarp_rad_s)
+    verification = verify(F, G, H, channels, continuous, discrete, 1.0 / rate_hz, samples=samples)
+    _check(verification, tol, rate_hz)
+    design = ControllerDesign(
+        aircraft=aircraft, rate_hz=rate_hz, dt_s=1.0 / rate_hz, prewarp_rad_s=prewarp_rad_s, transfer=transfer,
+        decoupler=decoupler(transfer, choices, cancel_rtol=tol["cancel_rtol"]), channels=channels,
+        continuous=continuous, discrete=discrete, verification=verification, tolerances=tol, actuator_mode=mode,
+        choices=choices, added_poles=added, plant_F=F, plant_G=G, plant_H=H,
+    )
+    return replace(design, assessment=assess(design, assessment or AssessmentOptions()))
+
+
+def _regulator(
+    transfer: TransferMatrix, choices: tuple[ChannelChoice, ...], tol: dict[str, float], dt_s: float,
+    prewarp_rad_s: float | None,
+) -> tuple[tuple[ChannelDesign, ...], StateSpace, StateSpace]:
+    """Channels (25), their designs (6), (11), (7), (20), and ``K(s)`` realised and discretized."""
     plants = decoupled_channels(transfer, choices, cancel_rtol=tol["cancel_rtol"])
     channels = tuple(design_channel(plant) for plant in plants)
     continuous = controller_realization(
         _controller_columns(transfer, choices, channels), minreal_rtol=tol["minreal_rtol"], cancel_rtol=tol["cancel_rtol"]
     )
-    dt_s = 1.0 / rate_hz
-    discrete = tustin(continuous, dt_s, prewarp_rad_s=prewarp_rad_s)
-    verification = verify(F, G, H, channels, continuous, discrete, dt_s, samples=samples)
-    _check(verification, tol, rate_hz)
-    design = ControllerDesign(
-        aircraft=aircraft, rate_hz=rate_hz, dt_s=dt_s, prewarp_rad_s=prewarp_rad_s, transfer=transfer,
-        decoupler=entries, channels=channels, continuous=continuous, discrete=discrete, verification=verification,
-        tolerances=tol, actuator_mode=mode, choices=choices, added_poles=added, plant_F=F, plant_G=G, plant_H=H,
-    )
-    return replace(design, assessment=assess(design, assessment or AssessmentOptions()))
+    return channels, continuous, tustin(continuous, dt_s, prewarp_rad_s=prewarp_rad_s)
 
 
 def _check(verification: Verification, tol: dict[str, float], rate_hz: float) -> None:

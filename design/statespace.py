@@ -102,7 +102,7 @@ def _controllable_basis(A: np.ndarray, B: np.ndarray, tol: float) -> np.ndarray:
         if projected.size == 0:
             break
         U, S, _ = np.linalg.svd(projected, full_matrices=True)
-        rank = int(np.sum(S > tol))
+        rank = int(np.sum(tol < S))
         if rank == 0:
             break
         rotated = complement @ U
@@ -277,7 +277,7 @@ def balanced(sys: StateSpace, *, shift_rad_s: float = DEFAULT_BALANCE_SHIFT_RAD_
     Q = scipy.linalg.solve_continuous_lyapunov(shifted.T, -C.T @ C)
     Lc = _psd_sqrt(P)
     Lo = _psd_sqrt(Q)
-    U, hsv, Vt = np.linalg.svd(Lo.T @ Lc)
+    _, hsv, Vt = np.linalg.svd(Lo.T @ Lc)
     if hsv[-1] <= 0.0:
         raise DesignError("balancing: the realization is not minimal (a zero Hankel singular value)")
     root = 1.0 / np.sqrt(hsv)

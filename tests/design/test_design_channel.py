@@ -91,7 +91,7 @@ def test_optimal_cost_20_equals_lqr_cost_from_the_impulse_state(designs) -> None
         X = scipy.linalg.solve_continuous_are(A, Bu, plant.q * C.T @ C, np.eye(1))
         ch = design_channel(plant)
         reference = float((Be.T @ X @ Be)[0, 0])
-        assert ch.J == pytest.approx(reference, rel=1e-8), case
+        assert pytest.approx(reference, rel=1e-8) == ch.J, case
         assert ch.J_direct == pytest.approx(reference, rel=1e-8), case
 
 

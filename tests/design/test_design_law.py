@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
+from design.discretize import zoh
 from design.errors import DesignError
 from design.law import ControlLaw
-from design.discretize import zoh
 from design.prediction import simulate_sampled_loop
 
 

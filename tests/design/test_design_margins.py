@@ -127,8 +127,8 @@ def test_disk_margin_of_a_siso_loop_is_the_distance_formula() -> None:
     K = StateSpace(A=np.array([[1.0]]), B=np.array([[dt]]), C=np.array([[1.5]]), D=np.array([[0.8]]))
     dm = disk_margin(loop_grid(P, K, dt), at="input")
     w = np.linspace(1e-4, math.pi / dt, 6000)
-    l = np.array([(K.frequency_response(z) @ P.frequency_response(z))[0, 0] for z in np.exp(1j * w * dt)])
-    brute = 2.0 / np.max(np.abs((1 - l) / (1 + l)))  # a grid peak is below the true one: brute >= alpha
+    loop = np.array([(K.frequency_response(z) @ P.frequency_response(z))[0, 0] for z in np.exp(1j * w * dt)])
+    brute = 2.0 / np.max(np.abs((1 - loop) / (1 + loop)))  # a grid peak is below the true one: brute >= alpha
     assert dm.alpha <= brute * (1 + 1e-12)
     assert dm.alpha == pytest.approx(brute, rel=1e-3)
 
@@ -144,7 +144,7 @@ def test_two_by_two_structured_norm_is_the_best_diagonal_scaling() -> None:
         M = rng.normal(size=(2, 2)) + 1j * rng.normal(size=(2, 2))
         M[0, 1] *= 10.0 ** rng.uniform(-3, 3)
 
-        def scaled(logd: float) -> float:
+        def scaled(logd: float, M: np.ndarray = M) -> float:
             D = np.diag([np.exp(logd), 1.0])
             return float(np.linalg.norm(D @ M @ np.linalg.inv(D), 2))
 
