@@ -113,14 +113,6 @@ class Actuator:
             return np.array([[0.0, 1.0], [-w * w, -2.0 * z * w]]), np.array([[0.0], [w * w]]), np.array([[1.0, 0.0]])
         return np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0))
 
-    def with_limits(self, *, rate_limit_per_s: float | None, min: float, max: float, trim: float) -> Actuator:
-        """The same dynamics with the input's limits and trim (engineering units)."""
-        return Actuator(
-            name=self.name, kind=self.kind, time_constant_s=self.time_constant_s,
-            natural_frequency_rad_s=self.natural_frequency_rad_s, damping=self.damping, delay_s=self.delay_s,
-            rate_limit_per_s=rate_limit_per_s, min=min, max=max, trim=trim,
-        )
-
 
 def has_dynamics(actuators: Sequence[Actuator]) -> bool:
     """True when any actuator has a lag or servo (a transport delay alone is not in the design model)."""

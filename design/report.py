@@ -18,6 +18,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from design.actuators import augmented_state_names
 from design.reference import compare_with_reference
 
 if TYPE_CHECKING:
@@ -44,6 +45,13 @@ def _actuators(design: ControllerDesign) -> list[dict[str, Any]]:
          "rate_limit_per_s": a.rate_limit_per_s, "min": a.min, "max": a.max, "trim": a.trim}
         for a in design.aircraft.actuators
     ]
+
+
+def _design_model(design: ControllerDesign) -> dict[str, Any]:
+    names = design.aircraft.state_names
+    if design.actuator_mode == "in-model":
+        names = augmented_state_names(names, design.aircraft.actuators)
+    return {"actuators": design.actuator_mode, "states": len(names), "state_names": list(names)}
 
 
 def holds(design: ControllerDesign) -> str:
@@ -159,8 +167,7 @@ def design_report(design: ControllerDesign, *, companion: dict[str, Any] | None 
         },
         "reference": reference,
         "actuators": _actuators(design),
-        "design_model": {"actuators": design.actuator_mode, "states": int(design.plant_F.shape[0])
-                         if design.plant_F is not None else int(aircraft.F.shape[0])},
+        "design_model": _design_model(design),
         "controller_file_holds": holds(design),
         "assessment": design.assessment.as_dict() if design.assessment is not None else None,
         "companion": companion,
