@@ -196,3 +196,24 @@ def test_design_actuators_mode_is_checked() -> None:
     text = _paper_text().replace('actuators = "ignore"', 'actuators = "maybe"')
     with pytest.raises(AircraftFileError, match=r"design\.actuators: got 'maybe', allowed: \['in-model', 'ignore'\]"):
         parse_aircraft(text, source="mode.toml")
+
+
+def test_strict_mode_refuses_a_step_that_saturates_and_a_small_step_passes(paper_aircraft, paper_design) -> None:
+    """Paper (rigid design, file's lags): a 1 m/s step needs a throttle rate of 5.4/s against 0.5/s; 0.05 m/s does not."""
+    from design.assessment import AssessmentOptions
+
+    airspeed = paper_design.assessment.authority[0]
+    assert airspeed.saturates and airspeed.largest_linear_step_eng == pytest.approx(0.092, rel=0.01)
+    with pytest.raises(DesignError, match=r"strict: authority: a 1 m/s airspeed step leaves the linear range"):
+        design_controller(paper_aircraft, assessment=AssessmentOptions(strict=True))
+    small = design_controller(paper_aircraft, assessment=AssessmentOptions(strict=True, steps_eng=(0.05, 0.01)))
+    assert not any(a.saturates for a in small.assessment.authority)
+
+
+@pytest.mark.parametrize(("key", "value"), [("loop_delay_s", -0.01), ("min_phase_margin_deg", float("nan")),
+                                            ("light_damping", True)])
+def test_assessment_options_are_validated(key, value) -> None:
+    from design.assessment import AssessmentOptions
+
+    with pytest.raises(DesignError, match=f"assessment option {key} must be a finite number >= 0"):
+        AssessmentOptions(**{key: value})
