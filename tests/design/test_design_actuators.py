@@ -181,9 +181,13 @@ def test_an_actuator_described_both_ways_is_refused() -> None:
 @pytest.mark.parametrize(
     ("extra", "needle"),
     [
-        ('\n[actuators.rudder]\nkind = "lag"\ntime_constant_s = 0.1\n', r"\['rudder'\] are not inputs"),
-        ('\n[actuators.elevator]\nkind = "lag"\ntime_constant = 0.1\n', r"unknown keys \['time_constant'\]"),
-        ('\n[actuators.elevator]\nkind = "servo"\nnatural_frequency_rad_s = 30.0\n', "needs damping"),
+        ('\n[actuators.rudder]\nkind = "lag"\ntime_constant_s = 0.1\n',
+         r"actuators\.rudder: 'rudder' is not an input of the aircraft; allowed: an input name, one of \['elevator'"),
+        ('\n[actuators.elevator]\nkind = "lag"\ntime_constant = 0.1\n',
+         r"actuators\.elevator\.time_constant: unknown key .*did you mean 'time_constant_s'\?"),
+        ('\n[actuators.elevator]\nkind = "servo"\nnatural_frequency_rad_s = 30.0\n',
+         r"actuators\.elevator: actuator 'elevator': kind 'servo' needs damping"),
+        ('\n[actuators.elevator]\nkind = "spring"\n', r"actuators\.elevator\.kind: got 'spring'; allowed: 'direct' or 'lag'"),
     ],
 )
 def test_actuator_table_mistakes_name_the_key(extra, needle) -> None:
@@ -194,7 +198,7 @@ def test_actuator_table_mistakes_name_the_key(extra, needle) -> None:
 
 def test_design_actuators_mode_is_checked() -> None:
     text = _paper_text().replace('actuators = "ignore"', 'actuators = "maybe"')
-    with pytest.raises(AircraftFileError, match=r"design\.actuators: got 'maybe', allowed: \['in-model', 'ignore'\]"):
+    with pytest.raises(AircraftFileError, match=r"design\.actuators: got 'maybe'; allowed: 'ignore' or 'in-model'"):
         parse_aircraft(text, source="mode.toml")
 
 
