@@ -79,7 +79,9 @@ class Actuator:
             if key in needed and value is None:
                 raise DesignError(f"{where}: kind {self.kind!r} needs {key}")
             if key not in needed and value is not None:
-                raise DesignError(f"{where}: {key} = {value!r} does not apply to kind {self.kind!r} (needs {list(needed)})")
+                raise DesignError(
+                    f"{where}: {key} = {value!r} does not apply to kind {self.kind!r} (needs {list(needed)})"
+                )
             if key in needed and not (math.isfinite(value) and value > 0.0):
                 raise DesignError(f"{where}: {key} must be a finite number > 0, got {value!r}")
         if not (math.isfinite(self.delay_s) and self.delay_s >= 0.0):
@@ -147,7 +149,7 @@ def augment_plant(
     Fa[:n, :n] = F
     Fa[n:, n:] = scipy.linalg.block_diag(*[A for A, _, _ in parts]) if na else np.zeros((0, 0))
     row = n
-    for j, ((_, B, C), size) in enumerate(zip(parts, sizes)):
+    for j, ((_, B, C), size) in enumerate(zip(parts, sizes, strict=True)):
         if size == 0:
             Ga[:n, j] = G[:, j]
             continue

@@ -178,7 +178,7 @@ def hidden_modes(poles: np.ndarray, options: AssessmentOptions) -> tuple[HiddenM
 
 
 def _step_commands(plant: Any, controller: Any, channel: int, r_model: float, ticks: int) -> np.ndarray:
-    """Commands ``u_k`` (model units, ``(ticks, m)``) of the linear sampled loop for a step ``r_model`` on ``channel``."""
+    """Commands ``u_k`` (model units, ``(ticks, m)``) of the linear sampled loop, step ``r_model`` on ``channel``."""
     M = closed_loop_matrix(plant, controller)
     n = plant.order
     m = plant.C.shape[0]
@@ -217,7 +217,8 @@ def authority(design: ControllerDesign, plant: Any, options: AssessmentOptions) 
                 rate_limit_per_s=act.rate_limit_per_s, linear_fraction=min(ratios),
             ))
         largest = step * min(d.linear_fraction for d in demands)
-        out.append(ChannelAuthority(output=signal.name, unit=signal.unit, step_eng=step, ticks=ticks, demands=tuple(demands),
+        out.append(ChannelAuthority(output=signal.name, unit=signal.unit, step_eng=step, ticks=ticks,
+                                    demands=tuple(demands),
                                     largest_linear_step_eng=largest, saturates=largest < step))
     return tuple(out)
 
@@ -238,7 +239,8 @@ def _verdict(stable: bool, radius: float, margins: tuple[LoopMargins, ...], disk
         if abs(mg.phase_margin_deg) < o.min_phase_margin_deg:
             care.append(f"{tag}: phase margin {mg.phase_margin_deg:.3g} deg < {o.min_phase_margin_deg:g} deg")
         if mg.delay_margin_left_s > 0.0 and mg.delay_margin_left_ticks < o.min_delay_margin_ticks:
-            care.append(f"{tag}: delay margin left {mg.delay_margin_left_ticks:.3g} ticks < {o.min_delay_margin_ticks:g}")
+            care.append(f"{tag}: delay margin left {mg.delay_margin_left_ticks:.3g} ticks "
+                        f"< {o.min_delay_margin_ticks:g}")
     for dm in disk:
         if dm.alpha < o.min_disk_alpha:
             care.append(f"disk margin at the plant {dm.where}: alpha {dm.alpha:.3g} < {o.min_disk_alpha:g}")

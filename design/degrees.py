@@ -58,8 +58,10 @@ def degree_shortfall(
     return tuple(out)
 
 
-def fast_pole_rad_s(actuator_poles: np.ndarray, plant_poles: np.ndarray, *, factor: float = DEFAULT_FAST_POLE_FACTOR) -> float:
-    """``μ`` of the module docstring: ``factor`` times the fastest actuator pole (else plant pole), at least ``factor`` rad/s."""
+def fast_pole_rad_s(
+    actuator_poles: np.ndarray, plant_poles: np.ndarray, *, factor: float = DEFAULT_FAST_POLE_FACTOR
+) -> float:
+    """``μ`` of the module docstring: ``factor`` times the fastest actuator (else plant) pole, at least ``factor``."""
     poles = actuator_poles if len(actuator_poles) else plant_poles
     fastest = float(np.max(np.abs(poles))) if len(poles) else 1.0
     return factor * max(fastest, 1.0)
@@ -70,10 +72,12 @@ def added_pole_roots(count: int, mu_rad_s: float) -> tuple[float, ...]:
     return tuple(-mu_rad_s * (1.0 + 0.5 * k) for k in range(count))
 
 
-def raise_degrees(choices: Sequence[ChannelChoice], shortfall: Sequence[int], mu_rad_s: float) -> tuple[ChannelChoice, ...]:
+def raise_degrees(
+    choices: Sequence[ChannelChoice], shortfall: Sequence[int], mu_rad_s: float
+) -> tuple[ChannelChoice, ...]:
     """``d_j`` and ``t_j`` times ``(s + μ)(s + 1.5 μ)...`` (``shortfall[j]`` factors); module docstring."""
     out = []
-    for choice, count in zip(choices, shortfall):
+    for choice, count in zip(choices, shortfall, strict=True):
         if count <= 0:
             out.append(choice)
             continue

@@ -84,7 +84,7 @@ def sampled_plant(
     B = np.zeros((total, m))
     A[:n, :n] = scipy.linalg.expm(Fa * dt_s)
     start = n
-    for j, ((d, f), size) in enumerate(zip(splits, sizes)):
+    for j, ((d, f), size) in enumerate(zip(splits, sizes, strict=True)):
         hold_b = (1.0 - f) * dt_s
         Phi_b, gamma_b = _held(Fa, Ga[:, j], hold_b)
         gamma_a = Phi_b @ _held(Fa, Ga[:, j], f * dt_s)[1] if f > 0.0 else None

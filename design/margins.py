@@ -158,7 +158,7 @@ def siso_margins(
     if phase_margins:
         k = int(np.argmin(np.abs(phase_margins)))
         pm, w_gc = phase_margins[k], gain_crossings[k]
-        dm = min(math.radians(p % 360.0) / x for p, x in zip(phase_margins, gain_crossings))
+        dm = min(math.radians(p % 360.0) / x for p, x in zip(phase_margins, gain_crossings, strict=True))
     else:
         pm, w_gc, dm = math.inf, math.nan, math.inf
     return gm, w_pc, pm, w_gc, dm
@@ -166,7 +166,7 @@ def siso_margins(
 
 @dataclass(frozen=True)
 class LoopGrid:
-    """The loop on a log frequency grid: ``w`` (rad/s, ``points`` from ``lowest_fraction`` π/T to π/T) and ``L`` at input and output."""
+    """The loop on a log frequency grid ``w`` (rad/s, up to π/T) and ``L`` at the plant input and output."""
 
     plant: StateSpace
     controller: StateSpace
@@ -192,7 +192,8 @@ def loop_margins(grid: LoopGrid, *, at: str, channel: int, name: str, loop_delay
     dt_s = grid.dt_s
 
     def loop(x: float) -> complex:
-        return loop_at_a_time(loop_transfer(grid.plant, grid.controller, complex(np.exp(1j * x * dt_s)), at=at), channel)
+        z = complex(np.exp(1j * x * dt_s))
+        return loop_at_a_time(loop_transfer(grid.plant, grid.controller, z, at=at), channel)
 
     gm, w_pc, pm, w_gc, dm = siso_margins(loop, grid.w, loop_at_a_time(grid.L[at], channel))
     left = dm - loop_delay_s
@@ -221,7 +222,7 @@ def structured_norm(M: np.ndarray) -> np.ndarray:
 
 
 def disk_margin(grid: LoopGrid, *, at: str) -> DiskMargin:
-    """Balanced multiloop disk margin of the loop broken at ``at`` (module docstring), peak refined by a bounded search."""
+    """Balanced multiloop disk margin of the loop broken at ``at`` (module docstring), peak refined by search."""
     def peak(x: float) -> float:
         L = loop_transfer(grid.plant, grid.controller, complex(np.exp(1j * x * grid.dt_s)), at=at)
         return float(structured_norm(_sensitivity_gap(L[None]))[0])

@@ -115,8 +115,8 @@ def design_plant(aircraft: Aircraft, actuators: str | None) -> tuple[str, np.nda
 
 
 def _choices(
-    aircraft: Aircraft, transfer: TransferMatrix, F: np.ndarray, *, raise_to_proper: bool, factor: float, cancel_rtol: float,
-    mode: str,
+    aircraft: Aircraft, transfer: TransferMatrix, F: np.ndarray, *, raise_to_proper: bool, factor: float,
+    cancel_rtol: float, mode: str,
 ) -> tuple[tuple[ChannelChoice, ...], tuple[tuple[float, ...], ...]]:
     """The channel choices to design with: the file's, or raised (:mod:`design.degrees`) when asked and needed."""
     shortfall = degree_shortfall(transfer, aircraft.channels, cancel_rtol=cancel_rtol)
@@ -126,7 +126,7 @@ def _choices(
         needs = "; ".join(
             f"d_{j + 1} ({c.output}) has degree {polynomials.degree(c.d)}, the lowest that works is "
             f"{polynomials.degree(c.d) + k}"
-            for j, (c, k) in enumerate(zip(aircraft.channels, shortfall)) if k
+            for j, (c, k) in enumerate(zip(aircraft.channels, shortfall, strict=True)) if k
         )
         plant = "the plant with its actuators in the model" if mode == "in-model" else "the plant"
         raise DesignError(
@@ -209,7 +209,8 @@ def _regulator(
     plants = decoupled_channels(transfer, choices, cancel_rtol=tol["cancel_rtol"])
     channels = tuple(design_channel(plant) for plant in plants)
     continuous = controller_realization(
-        _controller_columns(transfer, choices, channels), minreal_rtol=tol["minreal_rtol"], cancel_rtol=tol["cancel_rtol"]
+        _controller_columns(transfer, choices, channels), minreal_rtol=tol["minreal_rtol"],
+        cancel_rtol=tol["cancel_rtol"],
     )
     return channels, continuous, tustin(continuous, dt_s, prewarp_rad_s=prewarp_rad_s)
 
@@ -230,7 +231,9 @@ def _check(verification: Verification, tol: dict[str, float], rate_hz: float) ->
         )
     if not verification.stable:
         unstable = [complex(p) for p in verification.poles if p.real >= 0]
-        raise DesignError(f"the continuous closed loop is unstable: poles {unstable} (hidden plant modes cannot be moved by N)")
+        raise DesignError(
+            f"the continuous closed loop is unstable: poles {unstable} (hidden plant modes cannot be moved by N)"
+        )
     if not verification.discrete_stable:
         raise DesignError(
             f"the sampled closed loop at {rate_hz:g} Hz is unstable (spectral radius "
@@ -241,10 +244,10 @@ def _check(verification: Verification, tol: dict[str, float], rate_hz: float) ->
 def _controller_columns(
     transfer: TransferMatrix, choices: tuple[ChannelChoice, ...], channels: tuple[ChannelDesign, ...]
 ) -> list[tuple[list[np.ndarray], tuple[np.ndarray, np.ndarray]]]:
-    """Column ``j`` of ``K = N diag(a/c)``: numerators ``adj G0[i][j] k_j n_j a_j``, denominator factors ``(d_j, c_j)``."""
+    """Column ``j`` of ``K = N diag(a/c)``: numerators ``adj G0[i][j] k_j n_j a_j``, denominator ``(d_j, c_j)``."""
     m = transfer.size
     columns = []
-    for j, (choice, channel) in enumerate(zip(choices, channels)):
+    for j, (choice, channel) in enumerate(zip(choices, channels, strict=True)):
         nums = [polynomials.multiply(transfer.adj_G0[i][j], [choice.k], choice.n, channel.a) for i in range(m)]
         columns.append((nums, (choice.d, channel.c)))
     return columns

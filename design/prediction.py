@@ -124,7 +124,7 @@ def simulate_sampled_loop(
 
 @dataclass(frozen=True)
 class FlownResponse:
-    """:class:`SampledResponse` of the loop as it flies, plus the command the law clipped (``saturated``, per actuator)."""
+    """:class:`SampledResponse` of the loop as it flies, and where the law clipped a command (``saturated``)."""
 
     response: SampledResponse
     saturated: np.ndarray

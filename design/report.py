@@ -60,7 +60,9 @@ def holds(design: ControllerDesign) -> str:
         raised = " with fast poles added to d_j" if any(design.added_poles) else ""
         return f"the design with the actuators in the model{raised}"
     dynamics = any(a.order for a in design.aircraft.actuators)
-    return "the rigid-body design (actuators ignored in the design model)" if dynamics else "the design (no actuator dynamics described)"
+    if dynamics:
+        return "the rigid-body design (actuators ignored in the design model)"
+    return "the design (no actuator dynamics described)"
 
 
 def companion_summary(design: ControllerDesign | None, error: str | None = None) -> dict[str, Any] | None:
@@ -92,7 +94,7 @@ def design_report(design: ControllerDesign, *, companion: dict[str, Any] | None 
     transfer = design.transfer
     v = design.verification
     channels = []
-    for i, (choice, ch) in enumerate(zip(design.choices or aircraft.channels, design.channels)):
+    for i, (choice, ch) in enumerate(zip(design.choices or aircraft.channels, design.channels, strict=True)):
         out_sig = aircraft.outputs[i]
         step = v.step[i]
         channels.append(

@@ -26,12 +26,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="design with the actuators' lags/servos in the model or not (default: the file's "
                              "[design] actuators, itself in-model)")
     parser.add_argument("--raise-degrees", action="store_true",
-                        help="when N(s) would be improper, add fast poles to d_j (a decade above the fastest actuator pole)")
+                        help="when N(s) would be improper, add fast poles to d_j "
+                             "(a decade above the fastest actuator pole)")
     parser.add_argument("--strict", action="store_true",
-                        help="refuse (exit 1) when a reference step saturates an actuator or the verdict is 'do not fly'")
+                        help="refuse (exit 2) when a reference step saturates an actuator "
+                             "or the verdict is 'do not fly'")
     parser.add_argument("--loop-delay-ms", type=float, default=0.0,
-                        help="the loop's own delay (telemetry to command, sensor delays), subtracted from the delay margins")
-    for name, default in (("cleanup-rtol", "1e-10"), ("cancel-rtol", "1e-8"), ("minreal-rtol", "1e-9"), ("pole-rtol", "1e-8")):
+                        help="the loop's own delay (telemetry to command, sensor delays), "
+                             "subtracted from the delay margins")
+    tolerances = (("cleanup-rtol", "1e-10"), ("cancel-rtol", "1e-8"), ("minreal-rtol", "1e-9"), ("pole-rtol", "1e-8"))
+    for name, default in tolerances:
         parser.add_argument(f"--{name}", type=float, default=None, help=f"design tolerance (default {default})")
 
 
@@ -64,8 +68,9 @@ def run(args: argparse.Namespace) -> int:
     aircraft = read_aircraft_file(args.file if args.file else builtin_aircraft_path("paper"))
     tolerances = {k: getattr(args, k) for k in ("cleanup_rtol", "cancel_rtol", "minreal_rtol", "pole_rtol")
                   if getattr(args, k) is not None}
+    options = AssessmentOptions(loop_delay_s=args.loop_delay_ms / 1e3, strict=args.strict)
     settings = {"rate_hz": args.rate_hz, "prewarp_rad_s": args.prewarp_rad_s, "raise_degrees": args.raise_degrees,
-                "assessment": AssessmentOptions(loop_delay_s=args.loop_delay_ms / 1e3, strict=args.strict), **tolerances}
+                "assessment": options, **tolerances}
     design = design_controller(aircraft, actuators=args.actuators, **settings)
     if args.strict and design.assessment.verdict == "do not fly":
         raise DesignError("strict: the verdict is 'do not fly': " + "; ".join(design.assessment.reasons))
@@ -225,8 +230,9 @@ def _companion_lines(lines: list[str], companion: dict[str, Any] | None) -> None
     add(f"Beside it (not in the controller file): {companion['holds']}")
     if any(companion["added_poles"]):
         add(f"  fast poles added to d_j (and t_j): {companion['added_poles']} rad/s")
-    for i, (poles, res) in enumerate(zip(companion["designed_poles"], companion["residuals"])):
-        add(f"  channel {i + 1}: designed poles {_roots(poles)}; residuals " + ", ".join(f"{k} {v:.1e}" for k, v in res.items()))
+    for i, (poles, res) in enumerate(zip(companion["designed_poles"], companion["residuals"], strict=True)):
+        residuals = ", ".join(f"{k} {v:.1e}" for k, v in res.items())
+        add(f"  channel {i + 1}: designed poles {_roots(poles)}; residuals {residuals}")
     add(f"  designed poles found to {_sci(companion['pole_match_error'])} (relative)")
     if companion["assessment"]:
         add(f"  verdict for it: {companion['assessment']['verdict'].upper()}")
@@ -263,12 +269,15 @@ def _assessment_lines(lines: list[str], a: dict[str, Any] | None, dt_s: float) -
     add(f"  {'broken at':10s} {'channel':10s} {'GM dB':>8s} {'at rad/s':>9s} {'PM deg':>8s} {'at rad/s':>9s} "
         f"{'DM ms':>8s} {'ticks':>6s} {'left ms':>8s}")
     for m in a["margins"]:
-        add(f"  plant {m['where']:6s} {m['channel']:10s} {_num(m['gain_margin_db']):>8s} {_num(m['phase_crossover_rad_s']):>9s} "
-            f"{_num(m['phase_margin_deg']):>8s} {_num(m['gain_crossover_rad_s']):>9s} "
-            f"{_num(None if m['delay_margin_s'] is None else m['delay_margin_s'] * 1e3):>8s} "
-            f"{_num(m['delay_margin_ticks']):>6s} {_num(None if m['delay_margin_left_s'] is None else m['delay_margin_left_s'] * 1e3):>8s}")
+        dm_ms = None if m["delay_margin_s"] is None else m["delay_margin_s"] * 1e3
+        left_ms = None if m["delay_margin_left_s"] is None else m["delay_margin_left_s"] * 1e3
+        add(f"  plant {m['where']:6s} {m['channel']:10s} {_num(m['gain_margin_db']):>8s} "
+            f"{_num(m['phase_crossover_rad_s']):>9s} {_num(m['phase_margin_deg']):>8s} "
+            f"{_num(m['gain_crossover_rad_s']):>9s} {_num(dm_ms):>8s} {_num(m['delay_margin_ticks']):>6s} "
+            f"{_num(left_ms):>8s}")
     for d in a["disk"]:
-        add(f"  disk margin at the plant {d['where']}: alpha {d['alpha']:.3g} (gain x{d['gain_low']:.3g}..x{_num(d['gain_high'])}, "
+        add(f"  disk margin at the plant {d['where']}: alpha {d['alpha']:.3g} "
+            f"(gain x{d['gain_low']:.3g}..x{_num(d['gain_high'])}, "
             f"phase +-{d['phase_margin_deg']:.3g} deg, every channel at once)")
     for au in a["authority"]:
         add(f"  authority, {au['step_eng']:.4g} {au['unit']} step on {au['output']}: largest linear step "
@@ -276,10 +285,12 @@ def _assessment_lines(lines: list[str], a: dict[str, Any] | None, dt_s: float) -
         for dm in au["demands"]:
             rate = "none" if dm["rate_limit_per_s"] is None else f"{dm['rate_limit_per_s']:g}"
             add(f"    {dm['actuator']:10s} peak +{dm['peak_up']:.3g}/-{dm['peak_down']:.3g} {dm['unit']} (headroom "
-                f"+{dm['headroom_up']:.3g}/-{dm['headroom_down']:.3g}), peak rate {dm['peak_rate_per_s']:.3g}/s (limit {rate})")
+                f"+{dm['headroom_up']:.3g}/-{dm['headroom_down']:.3g}), "
+                f"peak rate {dm['peak_rate_per_s']:.3g}/s (limit {rate})")
     for h in a["hidden_modes"]:
         flags = ", ".join(f for f, on in (("SLOW", h["slow"]), ("LIGHTLY DAMPED", h["lightly_damped"])) if on)
-        add(f"  hidden mode {_roots([h['pole']])}: zeta {h['damping']:.3g}, time constant {_num(h['time_constant_s'])} s"
+        add(f"  hidden mode {_roots([h['pole']])}: zeta {h['damping']:.3g}, "
+            f"time constant {_num(h['time_constant_s'])} s"
             + (f"  {flags}" if flags else ""))
     add("")
     add(f"Verdict: {a['verdict'].upper()}" + ("" if a["reasons"] else " (no reason found against it)"))

@@ -187,7 +187,8 @@ def test_an_actuator_described_both_ways_is_refused() -> None:
          r"actuators\.elevator\.time_constant: unknown key .*did you mean 'time_constant_s'\?"),
         ('\n[actuators.elevator]\nkind = "servo"\nnatural_frequency_rad_s = 30.0\n',
          r"actuators\.elevator: actuator 'elevator': kind 'servo' needs damping"),
-        ('\n[actuators.elevator]\nkind = "spring"\n', r"actuators\.elevator\.kind: got 'spring'; allowed: 'direct' or 'lag'"),
+        ('\n[actuators.elevator]\nkind = "spring"\n',
+         r"actuators\.elevator\.kind: got 'spring'; allowed: 'direct' or 'lag'"),
     ],
 )
 def test_actuator_table_mistakes_name_the_key(extra, needle) -> None:
@@ -203,7 +204,7 @@ def test_design_actuators_mode_is_checked() -> None:
 
 
 def test_strict_mode_refuses_a_step_that_saturates_and_a_small_step_passes(paper_aircraft, paper_design) -> None:
-    """Paper (rigid design, file's lags): a 1 m/s step needs a throttle rate of 5.4/s against 0.5/s; 0.05 m/s does not."""
+    """Paper (rigid design, file's lags): a 1 m/s step needs a throttle rate of 5.4/s (limit 0.5/s); 0.05 m/s not."""
     from design.assessment import AssessmentOptions
 
     airspeed = paper_design.assessment.authority[0]
