@@ -102,6 +102,33 @@ def divide(p: Sequence[float] | np.ndarray, q: Sequence[float] | np.ndarray) -> 
     return trim(quotient), trim(remainder)
 
 
+def deflate(p: Sequence[float] | np.ndarray, factor: Sequence[float] | np.ndarray) -> np.ndarray:
+    """``p / factor`` for a ``factor`` known to divide ``p``, in the numerically stable direction.
+
+    Dividing from the highest power (``numpy.polydiv``) multiplies the
+    rounding errors by about ``|r|`` per coefficient for a root ``r`` of the
+    factor: stable for ``|r| <= 1``, not for fast roots (a servo pole at
+    200 rad/s loses ~2 digits a coefficient). So the factor is split by its
+    roots: the part with ``|r| <= 1`` is divided out from the highest power,
+    the part with ``|r| > 1`` on the reversed coefficients (``s^n p(1/s)``,
+    whose roots are ``1/r``), each in its stable direction. The remainders
+    (zero in exact arithmetic) are discarded.
+    """
+    p = trim(p)
+    factor = trim(factor)
+    if degree(factor) == 0:
+        return p / factor[0]
+    if degree(p) < degree(factor):
+        return np.zeros(1)
+    roots = np.roots(factor)
+    small = from_roots(list(roots[np.abs(roots) <= 1.0]), factor[0])
+    large = from_roots(list(roots[np.abs(roots) > 1.0]))
+    quotient = trim(np.polydiv(p, small)[0], rtol=0.0) if degree(small) else p / small[0]
+    if degree(large):
+        quotient = np.polydiv(quotient[::-1], large[::-1])[0][::-1].copy()
+    return quotient
+
+
 def relative_residual(lhs: Sequence[float] | np.ndarray, rhs: Sequence[float] | np.ndarray) -> float:
     """``max|lhs - rhs| / max(max|lhs|, max|rhs|)`` over coefficients (0 for two zero polynomials)."""
     a = np.atleast_1d(np.asarray(lhs, dtype=float))
@@ -131,7 +158,7 @@ def common_factor(
     ``s - r`` (with its conjugate for a complex ``r``) is then divided out of
     every polynomial. Returns ``(g, [p / g for p in polys])`` with the
     remainders of the exact divisions discarded (they are below ``rtol`` by
-    the test). Zero polynomials among the others place no condition.
+    the test; :func:`deflate`). Zero polynomials among the others place no condition.
     """
     current = [trim(p) for p in polys]
     factor = np.ones(1)
@@ -143,7 +170,7 @@ def common_factor(
             if all(evaluate_relative(p, root) <= rtol for p in others):
                 f = _root_factor(complex(root), rtol=rtol)
                 factor = multiply(factor, f)
-                current = [divide(p, f)[0] if np.any(p) else p for p in current]
+                current = [deflate(p, f) if np.any(p) else p for p in current]
                 break
         else:
             break
