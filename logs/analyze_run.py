@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+import json
+import warnings
 from typing import Any
 
 import numpy as np
 
 from logs.analysis import FIELDS, OPTIONAL_TOPICS, REQUIRED_TOPICS, analyze_arrays
-from logs.channels import SETPOINT
+from logs.channels import COMMAND, SETPOINT
+from logs.foreign.analysis import IMPORT_KEY, hold_setpoints, imported_actuators
 from logs.prediction import predicted_response
 from logs.reader import Run
 
@@ -16,12 +19,28 @@ def analyze_run(run: Run) -> tuple[dict[str, Any], dict[str, dict[str, np.ndarra
     """``(results, arrays, predicted)`` for ``run``; ``LogFormatError`` if it lacks the channels analyze needs."""
     run.require(REQUIRED_TOPICS, purpose="analyze")
     topics = [*REQUIRED_TOPICS, *(t for t in OPTIONAL_TOPICS if run.counts.get(t, 0))]
-    arrays = run.arrays_many(topics, fields=FIELDS)
+    imported = IMPORT_KEY in run.run_metadata
+    fields = {**FIELDS, COMMAND.topic: ("tick", "flight_time_s", "engaged", "elevator_norm", "throttle_norm")} if imported else FIELDS
+    arrays = run.arrays_many(topics, fields=fields)
+    steps_note = hold_setpoints(arrays) if imported else None
     predicted, note = predicted_response(run, arrays[SETPOINT.topic])
-    result = analyze_arrays(arrays, predicted=predicted)
+    if imported:
+        with warnings.catch_warnings():  # the limited/unlimited commands are not in a foreign log: all NaN
+            warnings.simplefilter("ignore", RuntimeWarning)
+            result = analyze_arrays({**arrays, COMMAND.topic: _placeholders(arrays[COMMAND.topic])}, predicted=predicted)
+        result["actuators"] = imported_actuators(arrays[COMMAND.topic], json.loads(run.run_metadata.get("import_missing", "{}")))
+    else:
+        result = analyze_arrays(arrays, predicted=predicted)
     result = {
         "run": {"file": run.path.name, "finished": run.finished, "recovered": run.recovered, "recovery_note": run.recovery_note},
         "prediction": note,
+        **({"steps_from": steps_note} if imported else {}),
         **result,
     }
     return result, arrays, predicted
+
+
+def _placeholders(command: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """The actuator columns ``analyze_arrays`` reads, NaN: its actuator summary is replaced for an imported log."""
+    nan = np.full(len(command["tick"]), np.nan)
+    return {**command, "elevator_rad": nan, "throttle_norm": nan}

@@ -98,7 +98,11 @@ SETPOINT = Channel(
     "hil_autopilot.Setpoint",
     _object(
         "Setpoints",
-        {**_TICK_FIELDS, "airspeed_m_s": _num("airspeed setpoint"), "pitch_rad": _num("pitch setpoint, positive nose up")},
+        {
+            **_TICK_FIELDS,
+            "airspeed_m_s": _opt_num("airspeed setpoint (null only in an imported log that has no airspeed target)"),
+            "pitch_rad": _opt_num("pitch setpoint, positive nose up (null only in an imported log that has no pitch target)"),
+        },
     ),
     "Airspeed and pitch setpoints, one per tick",
 )
@@ -111,10 +115,10 @@ COMMAND = Channel(
         {
             **_TICK_FIELDS,
             "engaged": {"type": "boolean", "description": "false while in failsafe"},
-            "output": {"type": "string", "description": "hil or rc-override"},
-            "elevator_rad": _num("commanded elevator, positive trailing edge down"),
-            "throttle_norm": _num("commanded throttle 0..1"),
-            "elevator_norm": _num("elevator normalised -1..1 over [min, max]"),
+            "output": {"type": "string", "description": "hil or rc-override; imported: from a foreign log"},
+            "elevator_rad": _opt_num("commanded elevator, positive trailing edge down (null in an imported log)"),
+            "throttle_norm": _opt_num("commanded throttle 0..1 (null only in an imported log that has none)"),
+            "elevator_norm": _opt_num("elevator normalised -1..1 over [min, max] (null only in an imported log that has none)"),
             "elevator_pwm_us": _opt_num("RC override PWM, rc-override output only (0 = released)"),
             "throttle_pwm_us": _opt_num("RC override PWM, rc-override output only (0 = released)"),
             "elevator_unlimited_rad": _num("controller output before position/rate limits"),

@@ -124,6 +124,7 @@ def format_analysis(result: dict[str, Any]) -> str:
         f"run             {result['run']['file']} ({'finished' if result['run']['finished'] else 'RECOVERED'})",
         f"ticks           {result['ticks']} over {result['flight_time_s']:.3f} s, engaged {100 * result['engaged_fraction']:.1f} %",
         f"prediction      {result['prediction']}",
+        *([f"steps found     {result['steps_from']}"] if "steps_from" in result else []),
         "",
         "steps (measured | predicted)",
         f"  {'channel':<9} {'t s':>8} {'from':>9} {'to':>9} {'rise s':>15} {'overshoot %':>15} "
@@ -145,13 +146,17 @@ def format_analysis(result: dict[str, Any]) -> str:
     lines.append("RMS flown - predicted: " + ", ".join(f"{k} {_fmt(v, '.3e')}" for k, v in rms.items()))
     lines.append("")
     lines.append("actuators")
-    for name in ("elevator", "throttle"):
+    if "note" in result["actuators"]:  # an imported log: logs.foreign.analysis
+        from logs.foreign.analysis import format_imported_actuators
+
+        lines.extend(format_imported_actuators(result["actuators"]))
+    for name in ("elevator", "throttle") if "note" not in result["actuators"] else ():
         a = result["actuators"][name]
         lines.append(
             f"  {name:<9} min {_fmt(a['min'], '.4f')} max {_fmt(a['max'], '.4f')} {a['unit']}, "
             f"saturated {a.get('saturated_ticks', 0)} ticks ({_fmt(a.get('saturated_s'), '.2f')} s)"
         )
-    if "disengaged_ticks" in result["actuators"]:
+    if "disengaged_ticks" in result["actuators"] and "note" not in result["actuators"]:
         lines.append(f"  disengaged {result['actuators']['disengaged_ticks']} ticks ({result['actuators']['disengaged_s']:.2f} s)")
     fs = result["failsafes"]
     lines.append("")

@@ -1,0 +1,186 @@
+"""Read a MAVLink telemetry log (``.tlog``: MAVProxy, Mission Planner, QGroundControl) with pymavlink.
+
+A ``.tlog`` is a sequence of (8-byte big-endian microseconds since the Unix
+epoch, one raw MAVLink 1 or 2 frame); ``pymavlink.mavutil`` reads it
+(``ardupilotmega`` dialect, a superset of ``common``) and gives each message
+its timestamp. The vehicle is the first system whose HEARTBEAT is not a
+ground station's; its messages count as received (``/mavlink/in``), every
+other system's (ground station, companion, our bridge) as sent.
+
+Read from the vehicle:
+
+* ``ATTITUDE``: pitch, roll, pitch rate (``time_boot_ms`` as vehicle time);
+* ``VFR_HUD``: airspeed, ground speed, altitude, climb, throttle (percent);
+* targets: ``NAV_CONTROLLER_OUTPUT`` (``nav_pitch``; airspeed target =
+  ``VFR_HUD.airspeed + aspd_error``, ``aspd_error`` in cm/s from ArduPilot,
+  which sends it so, in m/s from others), else ``ATTITUDE_TARGET`` (pitch of
+  ``q``); ``MAV_CMD_DO_CHANGE_SPEED`` (airspeed, ``param1`` 0 or 1) the
+  vehicle acknowledged ``ACCEPTED`` when there is no ``NAV_CONTROLLER_OUTPUT``;
+* outputs: ``HIL_ACTUATOR_CONTROLS`` sent to the vehicle (controls 1 and 3,
+  as our bridge and PX4 use them), else the vehicle's ``SERVO_OUTPUT_RAW``
+  normalised with the ``SERVOn_FUNCTION/MIN/TRIM/MAX/REVERSED`` parameters the
+  log holds (``PARAM_VALUE``; elevator function 19, throttle 70);
+* events: flight mode changes (``HEARTBEAT.custom_mode``), ``STATUSTEXT``,
+  commands and their acknowledgements.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import defaultdict
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from logs.errors import LogFormatError
+from logs.foreign.servo import servo_outputs
+from logs.foreign.series import Event, ForeignLog, Series, TelemetryGroup, ordered
+
+MAV_TYPE_GCS = 6
+MAV_AUTOPILOT_INVALID = 8
+MAV_AUTOPILOT_ARDUPILOTMEGA = 3
+MAV_CMD_DO_CHANGE_SPEED = 178
+MAV_RESULT_ACCEPTED = 0
+HIL_INDEX_ELEVATOR, HIL_INDEX_THROTTLE = 1, 3
+_VEHICLE_TYPES = ("ATTITUDE", "VFR_HUD", "NAV_CONTROLLER_OUTPUT", "ATTITUDE_TARGET", "SERVO_OUTPUT_RAW",
+                  "HEARTBEAT", "STATUSTEXT", "COMMAND_ACK", "PARAM_VALUE")
+
+
+def read_tlog(path: Path) -> ForeignLog:
+    """The content of the ``.tlog`` at ``path`` (see module docstring)."""
+    messages, raw, vehicle = _scan(path)
+    if vehicle is None:
+        raise LogFormatError(f"{path}: no vehicle HEARTBEAT (a system that is not a ground station) in this .tlog")
+    sysid, autopilot = vehicle
+    log = ForeignLog(
+        format="tlog", path=path, clock="tlog timestamps: microseconds since the Unix epoch",
+        vehicle=f"MAVLink system {sysid} (autopilot {autopilot})", wall_ns0=0, raw=raw,
+    )
+    mine = {k: [(t, m) for t, m in v if m.get_srcSystem() == sysid] for k, v in messages.items()}
+    _telemetry(log, mine)
+    _targets(log, mine, messages, ardupilot=autopilot == MAV_AUTOPILOT_ARDUPILOTMEGA)
+    _outputs(log, mine, [(t, m) for t, m in messages.get("HIL_ACTUATOR_CONTROLS", []) if m.get_srcSystem() != sysid])
+    _events(log, mine, messages)
+    log.check_measurements()
+    return log
+
+
+def _scan(path: Path) -> tuple[dict[str, list[tuple[int, Any]]], list[tuple[int, bool, bytes]], tuple[int, int] | None]:
+    from pymavlink import mavutil
+
+    try:
+        connection = mavutil.mavlink_connection(str(path), dialect="ardupilotmega", robust_parsing=True)
+    except OSError as exc:
+        raise LogFormatError(f"cannot read {path}: {exc.strerror}") from exc
+    messages: dict[str, list[tuple[int, Any]]] = defaultdict(list)
+    raw: list[tuple[int, bool, bytes]] = []
+    vehicle: tuple[int, int] | None = None
+    try:
+        while (msg := connection.recv_match()) is not None:
+            kind = msg.get_type()
+            if kind == "BAD_DATA":
+                continue
+            t_us = int(round(msg._timestamp * 1e6))
+            if vehicle is None and kind == "HEARTBEAT" and msg.type != MAV_TYPE_GCS and msg.autopilot != MAV_AUTOPILOT_INVALID:
+                vehicle = (msg.get_srcSystem(), msg.autopilot)
+            raw.append((t_us, msg.get_srcSystem(), msg.get_msgbuf()))
+            messages[kind].append((t_us, msg))
+    finally:
+        connection.close()
+    if not raw:
+        raise LogFormatError(f"{path}: no MAVLink message in this file (is it a .tlog?)")
+    sysid = vehicle[0] if vehicle else None
+    return messages, [(t, src == sysid, bytes(frame)) for t, src, frame in raw], vehicle
+
+
+def _columns(samples: list[tuple[int, Any]], fields: dict[str, Any]) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    t = np.array([s[0] for s in samples], dtype=np.int64)
+    columns = {name: np.array([get(m) for _, m in samples], dtype=float) for name, get in fields.items()}
+    t, *values = ordered(t, *columns.values())
+    return t, dict(zip(columns, values))
+
+
+def _telemetry(log: ForeignLog, mine: dict[str, list[tuple[int, Any]]]) -> None:
+    if mine.get("ATTITUDE"):
+        t, c = _columns(mine["ATTITUDE"], {"pitch_rad": lambda m: m.pitch, "roll_rad": lambda m: m.roll,
+                                           "pitch_rate_rad_s": lambda m: m.pitchspeed, "boot": lambda m: m.time_boot_ms})
+        log.telemetry.append(TelemetryGroup("ATTITUDE", t, c.pop("boot") * 1000.0, c))
+    if mine.get("VFR_HUD"):
+        t, c = _columns(mine["VFR_HUD"], {"airspeed_m_s": lambda m: m.airspeed, "groundspeed_m_s": lambda m: m.groundspeed,
+                                          "altitude_m": lambda m: m.alt, "climb_m_s": lambda m: m.climb,
+                                          "throttle_pct": lambda m: m.throttle})
+        log.telemetry.append(TelemetryGroup("VFR_HUD", t, None, c))
+
+
+def _targets(log: ForeignLog, mine: dict, everyone: dict, *, ardupilot: bool) -> None:
+    nav = mine.get("NAV_CONTROLLER_OUTPUT", [])
+    pitch = airspeed = None
+    if nav:
+        t, c = _columns(nav, {"pitch": lambda m: math.radians(m.nav_pitch), "error": lambda m: m.aspd_error})
+        pitch = Series(t, c["pitch"], "NAV_CONTROLLER_OUTPUT.nav_pitch")
+        measured = log.measurement("airspeed_m_s")
+        if measured is not None:
+            scale = 0.01 if ardupilot else 1.0
+            unit = "cm/s (ArduPilot)" if ardupilot else "m/s"
+            airspeed = Series(t, measured.at(t) + scale * c["error"], f"VFR_HUD.airspeed + NAV_CONTROLLER_OUTPUT.aspd_error [{unit}]")
+    elif mine.get("ATTITUDE_TARGET"):
+        t, c = _columns(mine["ATTITUDE_TARGET"], {"pitch": lambda m: _pitch_of(m.q)})
+        pitch = Series(t, c["pitch"], "ATTITUDE_TARGET.q")
+    if airspeed is None:
+        airspeed = _accepted_speed_changes(everyone, mine.get("COMMAND_ACK", []))
+    log.add_target("airspeed_m_s", airspeed, "no NAV_CONTROLLER_OUTPUT and no accepted MAV_CMD_DO_CHANGE_SPEED in the log")
+    log.add_target("pitch_rad", pitch, "no NAV_CONTROLLER_OUTPUT or ATTITUDE_TARGET from the vehicle in the log")
+
+
+def _pitch_of(q: Any) -> float:
+    w, x, y, z = (float(v) for v in q)
+    return math.asin(max(-1.0, min(1.0, 2.0 * (w * y - z * x))))
+
+
+def _accepted_speed_changes(everyone: dict, acks: list[tuple[int, Any]]) -> Series | None:
+    """Airspeed targets of DO_CHANGE_SPEED commands, each from the vehicle's ACCEPTED acknowledgement on."""
+    asked = [(t, m) for kind in ("COMMAND_LONG", "COMMAND_INT") for t, m in everyone.get(kind, [])
+             if m.command == MAV_CMD_DO_CHANGE_SPEED and int(m.param1) in (0, 1) and m.param2 > 0]
+    asked.sort(key=lambda s: s[0])
+    times, values = [], []
+    for t_ack, ack in acks:
+        if ack.command != MAV_CMD_DO_CHANGE_SPEED or ack.result != MAV_RESULT_ACCEPTED:
+            continue
+        before = [m for t, m in asked if t <= t_ack]
+        if before:
+            times.append(t_ack)
+            values.append(float(before[-1].param2))
+    if not times:
+        return None
+    return Series(np.array(times, dtype=np.int64), np.array(values), "MAV_CMD_DO_CHANGE_SPEED acknowledged ACCEPTED")
+
+
+def _outputs(log: ForeignLog, mine: dict, hil: list[tuple[int, Any]]) -> None:
+    if hil:
+        t, c = _columns(hil, {"e": lambda m: m.controls[HIL_INDEX_ELEVATOR], "t": lambda m: m.controls[HIL_INDEX_THROTTLE]})
+        log.add_output("elevator_norm", Series(t, c["e"], "HIL_ACTUATOR_CONTROLS.controls[1]"), "")
+        log.add_output("throttle_norm", Series(t, c["t"], "HIL_ACTUATOR_CONTROLS.controls[3]"), "")
+        return
+    params = {m.param_id: float(m.param_value) for _, m in mine.get("PARAM_VALUE", [])}
+    servo = mine.get("SERVO_OUTPUT_RAW", [])
+    t = np.array([s[0] for s in servo], dtype=np.int64)
+    pwm = {n: np.array([getattr(m, f"servo{n}_raw", 0) for _, m in servo], dtype=float) for n in range(1, 17)}
+    servo_outputs(log, t, pwm, params, source="SERVO_OUTPUT_RAW.servo{n}_raw")
+
+
+def _events(log: ForeignLog, mine: dict, everyone: dict) -> None:
+    mode = None
+    for t, m in mine.get("HEARTBEAT", []):
+        if m.custom_mode != mode:
+            mode = m.custom_mode
+            log.events.append(Event(t, "mode", f"flight mode {mode} (HEARTBEAT.custom_mode, base_mode {m.base_mode})"))
+    for t, m in mine.get("STATUSTEXT", []):
+        log.events.append(Event(t, "statustext", f"severity {m.severity}: {m.text}"))
+    for kind in ("COMMAND_LONG", "COMMAND_INT"):
+        for t, m in everyone.get(kind, []):
+            log.events.append(Event(t, "command", f"{kind} command {m.command} from system {m.get_srcSystem()} "
+                                                  f"to {m.target_system}: param1 {m.param1:g} param2 {m.param2:g}"))
+    for t, m in mine.get("COMMAND_ACK", []):
+        log.events.append(Event(t, "command_ack", f"COMMAND_ACK command {m.command} result {m.result}"))
+    log.events.sort(key=lambda e: e.t_us)
