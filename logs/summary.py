@@ -81,6 +81,19 @@ def run_info(run: Run) -> dict[str, Any]:
         "attachments": [
             {"name": a.name, "media_type": a.media_type, "size_bytes": len(a.data)} for a in run.attachments.values()
         ],
+        **({"import": _import_info(meta)} if "import_format" in meta else {}),
+    }
+
+
+def _import_info(meta: dict[str, str]) -> dict[str, Any]:
+    """What an imported log (``logs.foreign.convert``) says about its origin."""
+    return {
+        "format": meta["import_format"],
+        "source": meta.get("import_source"),
+        "source_sha256": meta.get("import_source_sha256"),
+        "clock": meta.get("import_clock"),
+        "sources": json.loads(meta.get("import_sources", "{}")),
+        "missing": json.loads(meta.get("import_missing", "{}")),
     }
 
 
@@ -111,7 +124,16 @@ def format_info(info: dict[str, Any]) -> str:
         lines.append(f"{c['topic']:<20} {schema:<32} {c['count']:>9} {c['rate_hz']:>13.2f} {per_flight:>13}")
     lines.append("")
     lines.append("attachments     " + (", ".join(f"{a['name']} ({a['size_bytes']} B)" for a in info["attachments"]) or "none"))
+    if "import" in info:
+        lines.extend(_format_import(info["import"]))
     return "\n".join(lines)
+
+
+def _format_import(imported: dict[str, Any]) -> list[str]:
+    lines = ["", f"imported from   {imported['source']} ({imported['format']}; {imported['clock']})"]
+    lines.extend(f"  {label:<28} {source}" for label, source in sorted(imported["sources"].items()))
+    lines.extend(f"  {label:<28} MISSING: {why}" for label, why in sorted(imported["missing"].items()))
+    return lines
 
 
 def _fmt(value: Any, spec: str = ".3f") -> str:

@@ -17,7 +17,7 @@ HELP = "Judge a run against its design: step metrics, saturation, failsafes, loo
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("run", metavar="RUN.mcap", help="the run log (a file that was never finished is read too)")
+    parser.add_argument("run", metavar="RUN.mcap", help="the run log (a file that was never finished is read too), or a .tlog, .bin or .ulg")
     parser.add_argument("--json", action="store_true", help="print the results as JSON")
     parser.add_argument("--plot", metavar="FILE.png", help="draw flown and predicted responses and the commands (needs matplotlib)")
 
@@ -28,10 +28,11 @@ def run(args: argparse.Namespace) -> int:
     import json
 
     from logs.analyze_run import analyze_run
-    from logs.reader import open_run
+    from logs.foreign.convert import open_any
     from logs.summary import format_analysis
 
-    result, arrays, predicted = analyze_run(open_run(args.run))
+    with open_any(args.run) as run_log:
+        result, arrays, predicted = analyze_run(run_log)
     print(json.dumps(result, indent=2) if args.json else format_analysis(result), flush=True)
     if args.plot:
         from logs.plot import plot_run

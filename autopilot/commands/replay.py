@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 
+from logs.foreign.analysis import IMPORT_KEY
+
 HELP = "Re-execute a run log's telemetry through the loop and compare the commands."
 
 #: Exit status when the run's own controller does not reproduce its commands bit for bit.
@@ -11,7 +13,10 @@ EXIT_NOT_IDENTICAL = 1
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("run", metavar="RUN.mcap", help="the run log (a file that was never finished is read too)")
+    parser.add_argument(
+        "run", metavar="RUN.mcap",
+        help="the run log (a file that was never finished is read too), or a .tlog, .bin or .ulg (needs --controller)",
+    )
     parser.add_argument(
         "--controller",
         metavar="FILE",
@@ -55,22 +60,45 @@ def _format(result: dict, run_name: str) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    import json
     from pathlib import Path
 
-    from logs.channels import ATTACHMENT_CONTROLLER
     from logs.errors import LogError
-    from logs.reader import open_run
-    from logs.recorder import source_digest
-    from logs.replay import replay_run
+    from logs.foreign.convert import open_any
 
-    run_log = open_run(args.run)
     controller_text = None
     if args.controller:
         try:
             controller_text = Path(args.controller).read_text(encoding="utf-8")
         except OSError as exc:
             raise LogError(f"cannot read controller file {args.controller}: {exc.strerror}") from exc
+    with open_any(args.run) as run_log:
+        if IMPORT_KEY in run_log.run_metadata:
+            return _what_if(args, run_log, controller_text)
+        return _replay(args, run_log, controller_text)
+
+
+def _what_if(args: argparse.Namespace, run_log: object, controller_text: str | None) -> int:
+    """An imported real autopilot's log: the open-loop what-if of ``autopilot.what_if``."""
+    import json
+
+    from autopilot.what_if import format_what_if, what_if
+    from logs.errors import LogError
+
+    if controller_text is None or args.out:
+        raise LogError(f"{args.run} is a foreign log: replay it with --controller FILE (the what-if of that controller "
+                       "on its telemetry); it has no controller of ours to re-execute, and --out is not available for it")
+    result = what_if(run_log, controller_text, source=args.controller)
+    print(json.dumps(result, indent=2) if args.json else format_what_if(result))
+    return 0
+
+
+def _replay(args: argparse.Namespace, run_log: object, controller_text: str | None) -> int:
+    import json
+
+    from logs.channels import ATTACHMENT_CONTROLLER
+    from logs.recorder import source_digest
+    from logs.replay import replay_run
+
     if args.out:
         from logs.recorder import McapRecorder
 

@@ -18,7 +18,7 @@ FLUSH_TIMEOUT_S = 120.0
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("run", type=Path, metavar="RUN.mcap", help="the run log to show")
+    parser.add_argument("run", type=Path, metavar="RUN.mcap", help="the run log to show, or a .tlog, .bin or .ulg")
     parser.add_argument(
         "--save",
         type=Path,
@@ -31,14 +31,20 @@ def run(args: argparse.Namespace) -> int:
     import rerun as rr
 
     from logs.errors import LogError
-    from logs.reader import open_run
+    from logs.foreign.convert import open_any
+
+    if args.save is not None and args.save.exists():
+        raise LogError(f"refusing to overwrite existing file {args.save}; choose another path or remove it")
+    with open_any(args.run) as run_log:
+        return _show(args, run_log, rr)
+
+
+def _show(args: argparse.Namespace, run_log: object, rr: object) -> int:
+    from logs.errors import LogError
     from logs.rerun_convert import convert_run
     from logs.rerun_layout import APPLICATION_ID, default_blueprint
     from logs.rerun_live import spawn_local_viewer
 
-    if args.save is not None and args.save.exists():
-        raise LogError(f"refusing to overwrite existing file {args.save}; choose another path or remove it")
-    run_log = open_run(args.run)
     recording = rr.RecordingStream(APPLICATION_ID)
     blueprint = default_blueprint()
     try:

@@ -28,8 +28,8 @@ from typing import Any
 import numpy as np
 
 from logs.errors import LogFormatError
-from logs.foreign.servo import servo_outputs
 from logs.foreign.series import Event, ForeignLog, Series, TelemetryGroup, ordered
+from logs.foreign.servo import servo_outputs
 
 WANTED = ("ATT", "ARSP", "CTUN", "TECS", "AETR", "RCOU", "GPS", "PARM", "MODE", "MSG", "VER")
 AETR_FULL_SCALE = 4500.0

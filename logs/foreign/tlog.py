@@ -34,8 +34,8 @@ from typing import Any
 import numpy as np
 
 from logs.errors import LogFormatError
-from logs.foreign.servo import servo_outputs
 from logs.foreign.series import Event, ForeignLog, Series, TelemetryGroup, ordered
+from logs.foreign.servo import servo_outputs
 
 MAV_TYPE_GCS = 6
 MAV_AUTOPILOT_INVALID = 8

@@ -6,6 +6,8 @@ out=$1
 py=${PYTHON:-/work/venv/bin/python}
 mavproxy=${MAVPROXY:-/work/venv/bin/mavproxy.py}
 state=$(mktemp -d)
+sim= mp=
+trap 'kill $mp $sim 2>/dev/null; rm -rf "$state"' EXIT
 # the simulated vehicle as `autopilot sim --listen udp:127.0.0.1:14601 --turbulence off --no-noise` runs it
 PYTHONPATH=. "$py" -c 'from hil.sim import SimConfig, Simulator
 with Simulator(SimConfig(listen_port=14601, turbulence="off", sensor_noise=False)) as s: s.run(lambda: False)' & sim=$!
@@ -15,6 +17,3 @@ sleep 2
 sleep 3
 PYTHONPATH=. "$py" -m autopilot fly --connect udpin:127.0.0.1:14602 \
   --scenario tests/data/foreign/short_scenario.toml --log none --quiet
-kill "$mp" "$sim"
-wait "$mp" "$sim" 2>/dev/null || true
-rm -rf "$state"
