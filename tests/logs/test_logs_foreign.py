@@ -256,3 +256,18 @@ def test_plateaus_make_one_transition_per_step_and_keep_what_has_none() -> None:
     assert np.sum(np.diff(changing.astype(int)) == 1) + int(changing[0]) == 1  # one run of change
     wander = np.sin(t * 3.0)  # never within 0.2 for a second: no plateau, kept as logged
     assert np.array_equal(held_on_plateaus(t, wander, band=0.2), wander)
+
+
+def test_tlog_records_are_the_messages_mavutil_reads() -> None:
+    """The record splitter against pymavlink's own .tlog reader: the same messages, types and timestamps."""
+    from pymavlink import mavutil
+
+    from logs.foreign.tlog import tlog_records
+
+    records, skipped = tlog_records(SIM_TLOG.read_bytes())
+    connection = mavutil.mavlink_connection(str(SIM_TLOG), dialect="ardupilotmega")
+    theirs = []
+    while (msg := connection.recv_match()) is not None:
+        theirs.append((round(msg._timestamp * 1e6), bytes(msg.get_msgbuf())))
+    connection.close()
+    assert skipped == 0 and [(t, f) for t, f in records] == theirs
