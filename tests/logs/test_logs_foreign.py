@@ -114,8 +114,6 @@ def test_import_writes_a_run_log_whose_records_fit_their_schemas(kind: str, tmp_
         for key, value in payload.items():
             assert key in schema["properties"], (message.topic, key)
             assert _type_ok(value, schema["properties"][key]["type"]), (message.topic, key, value)
-    with pytest.raises(LogError, match="never overwritten|exists|refusing"):
-        write_run_log(read_foreign(SAMPLES[kind]), out)
 
 
 @pytest.mark.parametrize("kind", sorted(SAMPLES))
@@ -183,9 +181,16 @@ def test_replay_of_a_foreign_log_needs_a_controller(capsys: pytest.CaptureFixtur
     assert "--controller FILE" in capsys.readouterr().err
 
 
+def test_import_never_overwrites(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "ulg.mcap"
+    _cli(capsys, "log", "import", str(ULG), "--out", str(out))
+    assert main(["log", "import", str(ULG), "--out", str(out)]) != 0
+    assert str(out) in capsys.readouterr().err
+
+
 def test_view_saves_a_recording_of_a_foreign_log(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    out = tmp_path / "bin.rrd"
-    text = _cli(capsys, "view", str(BIN), "--save", str(out))
+    out = tmp_path / "ulg.rrd"
+    text = _cli(capsys, "view", str(ULG), "--save", str(out))
     assert out.stat().st_size > 10_000 and "rows from" in text
 
 
