@@ -98,11 +98,7 @@ SETPOINT = Channel(
     "hil_autopilot.Setpoint",
     _object(
         "Setpoints",
-        {
-            **_TICK_FIELDS,
-            "airspeed_m_s": _opt_num("airspeed setpoint (null only in an imported log that has no airspeed target)"),
-            "pitch_rad": _opt_num("pitch setpoint, positive nose up (null only in an imported log that has no pitch target)"),
-        },
+        {**_TICK_FIELDS, "airspeed_m_s": _num("airspeed setpoint"), "pitch_rad": _num("pitch setpoint, positive nose up")},
     ),
     "Airspeed and pitch setpoints, one per tick",
 )
@@ -115,10 +111,10 @@ COMMAND = Channel(
         {
             **_TICK_FIELDS,
             "engaged": {"type": "boolean", "description": "false while in failsafe"},
-            "output": {"type": "string", "description": "hil or rc-override; imported: from a foreign log"},
-            "elevator_rad": _opt_num("commanded elevator, positive trailing edge down (null in an imported log)"),
-            "throttle_norm": _opt_num("commanded throttle 0..1 (null only in an imported log that has none)"),
-            "elevator_norm": _opt_num("elevator normalised -1..1 over [min, max] (null only in an imported log that has none)"),
+            "output": {"type": "string", "description": "hil or rc-override"},
+            "elevator_rad": _num("commanded elevator, positive trailing edge down"),
+            "throttle_norm": _num("commanded throttle 0..1"),
+            "elevator_norm": _num("elevator normalised -1..1 over [min, max]"),
             "elevator_pwm_us": _opt_num("RC override PWM, rc-override output only (0 = released)"),
             "throttle_pwm_us": _opt_num("RC override PWM, rc-override output only (0 = released)"),
             "elevator_unlimited_rad": _num("controller output before position/rate limits"),
@@ -243,6 +239,25 @@ ALL_CHANNELS: tuple[Channel, ...] = (
     MAVLINK_OUT,
 )
 BY_TOPIC: dict[str, Channel] = {c.topic: c for c in ALL_CHANNELS}
+
+
+def _imported(channel: Channel, nullable: tuple[str, ...], schema_name: str) -> Channel:
+    """``channel`` as a log imported from another autopilot writes it: ``nullable`` fields may be ``null``."""
+    schema = {**channel.schema, "title": f"{channel.schema['title']} (imported)", "properties": dict(channel.schema["properties"])}
+    for name in nullable:
+        prop = schema["properties"][name]
+        schema["properties"][name] = {**prop, "type": ["number", "null"],
+                                      "description": prop["description"] + "; null: not in the imported log"}
+    return Channel(channel.topic, schema_name, schema, channel.description + " (imported from another autopilot's log)")
+
+
+#: ``/setpoint`` and ``/command`` of a run log imported from a .tlog, .bin or .ulg (``logs.foreign``):
+#: a target or output the log lacks is ``null``; ``elevator_rad`` always is (no log gives the surface angle).
+IMPORTED_SETPOINT = _imported(SETPOINT, ("airspeed_m_s", "pitch_rad"), "hil_autopilot.ImportedSetpoint")
+IMPORTED_COMMAND = _imported(COMMAND, ("elevator_rad", "throttle_norm", "elevator_norm"), "hil_autopilot.ImportedCommand")
+IMPORTED_CHANNELS: tuple[Channel, ...] = tuple(
+    {SETPOINT.topic: IMPORTED_SETPOINT, COMMAND.topic: IMPORTED_COMMAND}.get(c.topic, c) for c in ALL_CHANNELS
+)
 
 #: Attachment names (MCAP attachments) and metadata record names.
 ATTACHMENT_CONTROLLER = "controller.json"

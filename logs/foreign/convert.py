@@ -7,11 +7,11 @@ The run log of an imported log (channels of ``logs/channels.py``):
   ``arrival_mono_ns`` = the sample's time on the log's clock;
 * one *tick* per sample of the pitch measurement (from the first time both
   airspeed and pitch are known): ``/setpoint`` holds the log's targets
-  (``null`` where the log has none), ``/controller_state`` the latest
+  (``null`` where the log has none: ``channels.IMPORTED_SETPOINT``), ``/controller_state`` the latest
   measurements (``error_model`` and ``x`` are empty: no controller of ours
   flew), ``/command`` the latest logged outputs (``elevator_norm``,
   ``throttle_norm``; ``elevator_rad`` is ``null``: the log does not give the
-  surface angle; ``engaged`` = an output was logged by then; ``output`` =
+  surface angle; ``channels.IMPORTED_COMMAND``; ``engaged`` = an output was logged by then; ``output`` =
   ``imported``), all at the latest value at or before the tick;
 * ``/events``: mode changes, text messages, commands;
 * ``/mavlink/in``, ``/mavlink/out``: a ``.tlog``'s frames (vehicle's in, the others' out);
@@ -123,6 +123,7 @@ def write_run_log(log: ForeignLog, out: str | Path, *, command_line: str | None 
     recorder = McapRecorder.create(
         Path(out), aircraft_name=log.vehicle or log.format, metadata=_metadata(log, command_line),
         queue_size=len(records) + 16, fsync=False, run_clock=(wall0 + t0_ns, t0_ns),
+        channels=channels.IMPORTED_CHANNELS,
     )
     with recorder:
         for topic, mono_ns, payload in records:

@@ -32,6 +32,7 @@ BIN = DATA / "sitl.bin"
 ULG = DATA / "sample.ulg"
 SAMPLES = {"tlog": SITL_TLOG, "bin": BIN, "ulg": ULG}
 ONE_MB = 1 << 20
+IMPORTED = {c.topic: c for c in channels.IMPORTED_CHANNELS}
 
 
 def _cli(capsys: pytest.CaptureFixture[str], *argv: str) -> str:
@@ -105,8 +106,9 @@ def test_import_writes_a_run_log_whose_records_fit_their_schemas(kind: str, tmp_
     assert f"Wrote {out}" in text
     run = open_run(out)
     assert run.finished and run.run_metadata["import_source"] == SAMPLES[kind].name
+    assert run.channel(channels.COMMAND.topic).schema == channels.IMPORTED_COMMAND.schema
     for message in run.iter_messages():
-        schema = channels.BY_TOPIC[message.topic].schema
+        schema = IMPORTED[message.topic].schema
         if schema is None:
             continue
         payload = message.payload
