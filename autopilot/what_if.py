@@ -40,11 +40,16 @@ _LOGGED = ("elevator_norm", "throttle_norm")
 def _law(controller: Any) -> ControlLaw:
     outputs = controller.outputs
     return ControlLaw(
-        A=np.asarray(controller.A, dtype=float), B=np.asarray(controller.B, dtype=float),
-        C=np.asarray(controller.C, dtype=float), D=np.asarray(controller.D, dtype=float),
-        dt_s=float(controller.dt_s), input_per_model_unit=[s.per_model_unit for s in controller.inputs],
-        output_trim=[s.trim for s in outputs], output_per_model_unit=[s.per_model_unit for s in outputs],
-        output_min=[s.min for s in outputs], output_max=[s.max for s in outputs],
+        A=np.asarray(controller.A, dtype=float),
+        B=np.asarray(controller.B, dtype=float),
+        C=np.asarray(controller.C, dtype=float),
+        D=np.asarray(controller.D, dtype=float),
+        dt_s=float(controller.dt_s),
+        input_per_model_unit=[s.per_model_unit for s in controller.inputs],
+        output_trim=[s.trim for s in outputs],
+        output_per_model_unit=[s.per_model_unit for s in outputs],
+        output_min=[s.min for s in outputs],
+        output_max=[s.max for s in outputs],
         output_rate_limit_per_s=[s.rate_limit_per_s for s in outputs],
     )
 
@@ -65,12 +70,18 @@ def what_if(run: Run, controller_text: str, *, source: str = "controller") -> di
         raise ConfigError(str(exc)) from exc
     names = [s.name for s in controller.inputs], [s.name for s in controller.outputs]
     if names != (["airspeed", "pitch"], ["elevator", "throttle"]):
-        raise ConfigError(f"{source}: inputs {names[0]} and outputs {names[1]}; the what-if flies airspeed/pitch "
-                          f"to elevator/throttle")
+        raise ConfigError(
+            f"{source}: inputs {names[0]} and outputs {names[1]}; the what-if flies airspeed/pitch to elevator/throttle"
+        )
     run.require([SETPOINT.topic, CONTROLLER_STATE.topic, COMMAND.topic], purpose="replay")
-    a = run.arrays_many([SETPOINT.topic, CONTROLLER_STATE.topic, COMMAND.topic], fields={
-        SETPOINT.topic: ("flight_time_s", *_SETPOINTS), CONTROLLER_STATE.topic: ("flight_time_s", *_MEASURED),
-        COMMAND.topic: ("flight_time_s", *_LOGGED)})
+    a = run.arrays_many(
+        [SETPOINT.topic, CONTROLLER_STATE.topic, COMMAND.topic],
+        fields={
+            SETPOINT.topic: ("flight_time_s", *_SETPOINTS),
+            CONTROLLER_STATE.topic: ("flight_time_s", *_MEASURED),
+            COMMAND.topic: ("flight_time_s", *_LOGGED),
+        },
+    )
     t_log = np.asarray(a[SETPOINT.topic]["flight_time_s"], dtype=float)
     if len(t_log) < 2:
         raise LogFormatError(f"run log {run.path} has {len(t_log)} ticks; the what-if needs at least 2")
@@ -103,48 +114,97 @@ def _difference(replayed: np.ndarray, logged: np.ndarray) -> dict[str, Any]:
     if not ok.any():
         return {"compared_ticks": 0, "max_abs": None, "rms": None, "note": "the log has no such output"}
     d = replayed[ok] - logged[ok]
-    return {"compared_ticks": int(ok.sum()), "max_abs": float(np.abs(d).max()), "rms": float(np.sqrt(np.mean(d * d))),
-            "logged_min": float(logged[ok].min()), "logged_max": float(logged[ok].max())}
+    return {
+        "compared_ticks": int(ok.sum()),
+        "max_abs": float(np.abs(d).max()),
+        "rms": float(np.sqrt(np.mean(d * d))),
+        "logged_min": float(logged[ok].min()),
+        "logged_max": float(logged[ok].max()),
+    }
 
 
-def _result(controller: Any, t: np.ndarray, sp: np.ndarray, y: np.ndarray, no_target: np.ndarray, replayed: np.ndarray,
-            replayed_norm: np.ndarray, saturated: np.ndarray, logged: np.ndarray, run: Run) -> dict[str, Any]:
+def _result(
+    controller: Any,
+    t: np.ndarray,
+    sp: np.ndarray,
+    y: np.ndarray,
+    no_target: np.ndarray,
+    replayed: np.ndarray,
+    replayed_norm: np.ndarray,
+    saturated: np.ndarray,
+    logged: np.ndarray,
+    run: Run,
+) -> dict[str, Any]:
     meta = run.run_metadata
     channels = []
     for j, s in enumerate(controller.inputs):
         error = (sp[:, j] - y[:, j]) / s.per_model_unit
-        channels.append({"input": s.name, "trim": s.trim, "measured_mean": float(np.nanmean(y[:, j])),
-                         "ticks_without_target": int(no_target[:, j].sum()),
-                         "error_model_rms": float(np.sqrt(np.nanmean(error * error)))})
+        channels.append(
+            {
+                "input": s.name,
+                "trim": s.trim,
+                "measured_mean": float(np.nanmean(y[:, j])),
+                "ticks_without_target": int(no_target[:, j].sum()),
+                "error_model_rms": float(np.sqrt(np.nanmean(error * error))),
+            }
+        )
     commands = []
-    for j, (s, field) in enumerate(zip(controller.outputs, _LOGGED)):
-        commands.append({"field": field, "replayed_min": float(replayed_norm[:, j].min()),
-                         "replayed_max": float(replayed_norm[:, j].max()), "saturated_ticks": int(saturated[:, j].sum()),
-                         "replayed_engineering_min": float(replayed[:, j].min()),
-                         "replayed_engineering_max": float(replayed[:, j].max()), "unit": s.unit,
-                         **_difference(replayed_norm[:, j], logged[:, j])})
-    return {"what_if": True, "imported_from": meta.get("import_source"), "format": meta.get("import_format"),
-            "controller_sha256": str(controller.sha256), "rate_hz": float(controller.rate_hz), "ticks": int(len(t)),
-            "flight_time_s": float(t[-1] - t[0]) if len(t) else 0.0, "inputs": channels, "commands": commands}
+    for j, (s, field) in enumerate(zip(controller.outputs, _LOGGED, strict=True)):
+        commands.append(
+            {
+                "field": field,
+                "replayed_min": float(replayed_norm[:, j].min()),
+                "replayed_max": float(replayed_norm[:, j].max()),
+                "saturated_ticks": int(saturated[:, j].sum()),
+                "replayed_engineering_min": float(replayed[:, j].min()),
+                "replayed_engineering_max": float(replayed[:, j].max()),
+                "unit": s.unit,
+                **_difference(replayed_norm[:, j], logged[:, j]),
+            }
+        )
+    return {
+        "what_if": True,
+        "imported_from": meta.get("import_source"),
+        "format": meta.get("import_format"),
+        "controller_sha256": str(controller.sha256),
+        "rate_hz": float(controller.rate_hz),
+        "ticks": len(t),
+        "flight_time_s": float(t[-1] - t[0]) if len(t) else 0.0,
+        "inputs": channels,
+        "commands": commands,
+    }
 
 
 def format_what_if(result: dict[str, Any]) -> str:
     """``what_if``'s result as text."""
     lines = [
         f"what-if         {result['imported_from']} ({result['format']}): {result['ticks']} ticks at "
-        f"{result['rate_hz']:g} Hz over {result['flight_time_s']:.2f} s, open loop (the flown telemetry, not re-simulated)",
+        f"{result['rate_hz']:g} Hz over {result['flight_time_s']:.2f} s, "
+        "open loop (the flown telemetry, not re-simulated)",
         f"controller      {result['controller_sha256'][:12]}",
     ]
     for c in result["inputs"]:
-        lines.append(f"  {c['input']:<9} measured mean {c['measured_mean']:.4g} (controller trim {c['trim']:.4g}), "
-                     f"rms error {c['error_model_rms']:.3g} model units"
-                     + (f"; {c['ticks_without_target']} ticks without a target in the log: setpoint = trim"
-                        if c["ticks_without_target"] else ""))
+        lines.append(
+            f"  {c['input']:<9} measured mean {c['measured_mean']:.4g} (controller trim {c['trim']:.4g}), "
+            f"rms error {c['error_model_rms']:.3g} model units"
+            + (
+                f"; {c['ticks_without_target']} ticks without a target in the log: setpoint = trim"
+                if c["ticks_without_target"]
+                else ""
+            )
+        )
     for c in result["commands"]:
-        diff = ("not comparable: " + c["note"]) if c["compared_ticks"] == 0 else (
-            f"logged {c['logged_min']:.3f}..{c['logged_max']:.3f}, max |replayed - logged| {c['max_abs']:.3f}, "
-            f"rms {c['rms']:.3f} over {c['compared_ticks']} ticks")
-        lines.append(f"  {c['field']:<14} replayed {c['replayed_min']:.3f}..{c['replayed_max']:.3f} "
-                     f"({c['replayed_engineering_min']:.4g}..{c['replayed_engineering_max']:.4g} {c['unit']}), "
-                     f"saturated {c['saturated_ticks']} ticks; {diff}")
+        diff = (
+            ("not comparable: " + c["note"])
+            if c["compared_ticks"] == 0
+            else (
+                f"logged {c['logged_min']:.3f}..{c['logged_max']:.3f}, max |replayed - logged| {c['max_abs']:.3f}, "
+                f"rms {c['rms']:.3f} over {c['compared_ticks']} ticks"
+            )
+        )
+        lines.append(
+            f"  {c['field']:<14} replayed {c['replayed_min']:.3f}..{c['replayed_max']:.3f} "
+            f"({c['replayed_engineering_min']:.4g}..{c['replayed_engineering_max']:.4g} {c['unit']}), "
+            f"saturated {c['saturated_ticks']} ticks; {diff}"
+        )
     return "\n".join(lines)

@@ -20,15 +20,18 @@ def analyze_run(run: Run) -> tuple[dict[str, Any], dict[str, dict[str, np.ndarra
     run.require(REQUIRED_TOPICS, purpose="analyze")
     topics = [*REQUIRED_TOPICS, *(t for t in OPTIONAL_TOPICS if run.counts.get(t, 0))]
     imported = IMPORT_KEY in run.run_metadata
-    fields = {**FIELDS, COMMAND.topic: ("tick", "flight_time_s", "engaged", "elevator_norm", "throttle_norm")} if imported else FIELDS
+    imported_command = ("tick", "flight_time_s", "engaged", "elevator_norm", "throttle_norm")
+    fields = {**FIELDS, COMMAND.topic: imported_command} if imported else FIELDS
     arrays = run.arrays_many(topics, fields=fields)
     steps_note = hold_setpoints(arrays) if imported else None
     predicted, note = predicted_response(run, arrays[SETPOINT.topic])
     if imported:
         with warnings.catch_warnings():  # the limited/unlimited commands are not in a foreign log: all NaN
             warnings.simplefilter("ignore", RuntimeWarning)
-            result = analyze_arrays({**arrays, COMMAND.topic: _placeholders(arrays[COMMAND.topic])}, predicted=predicted)
-        result["actuators"] = imported_actuators(arrays[COMMAND.topic], json.loads(run.run_metadata.get("import_missing", "{}")))
+            placeholders = {**arrays, COMMAND.topic: _placeholders(arrays[COMMAND.topic])}
+            result = analyze_arrays(placeholders, predicted=predicted)
+        missing = json.loads(run.run_metadata.get("import_missing", "{}"))
+        result["actuators"] = imported_actuators(arrays[COMMAND.topic], missing)
     else:
         result = analyze_arrays(arrays, predicted=predicted)
     result = {

@@ -243,7 +243,8 @@ BY_TOPIC: dict[str, Channel] = {c.topic: c for c in ALL_CHANNELS}
 
 def _imported(channel: Channel, nullable: tuple[str, ...], schema_name: str) -> Channel:
     """``channel`` as a log imported from another autopilot writes it: ``nullable`` fields may be ``null``."""
-    schema = {**channel.schema, "title": f"{channel.schema['title']} (imported)", "properties": dict(channel.schema["properties"])}
+    properties = dict(channel.schema["properties"])
+    schema = {**channel.schema, "title": f"{channel.schema['title']} (imported)", "properties": properties}
     for name in nullable:
         prop = schema["properties"][name]
         schema["properties"][name] = {**prop, "type": ["number", "null"],
@@ -254,7 +255,9 @@ def _imported(channel: Channel, nullable: tuple[str, ...], schema_name: str) -> 
 #: ``/setpoint`` and ``/command`` of a run log imported from a .tlog, .bin or .ulg (``logs.foreign``):
 #: a target or output the log lacks is ``null``; ``elevator_rad`` always is (no log gives the surface angle).
 IMPORTED_SETPOINT = _imported(SETPOINT, ("airspeed_m_s", "pitch_rad"), "hil_autopilot.ImportedSetpoint")
-IMPORTED_COMMAND = _imported(COMMAND, ("elevator_rad", "throttle_norm", "elevator_norm"), "hil_autopilot.ImportedCommand")
+IMPORTED_COMMAND = _imported(
+    COMMAND, ("elevator_rad", "throttle_norm", "elevator_norm"), "hil_autopilot.ImportedCommand"
+)
 IMPORTED_CHANNELS: tuple[Channel, ...] = tuple(
     {SETPOINT.topic: IMPORTED_SETPOINT, COMMAND.topic: IMPORTED_COMMAND}.get(c.topic, c) for c in ALL_CHANNELS
 )

@@ -17,7 +17,9 @@ HELP = "Judge a run against its design: step metrics, saturation, failsafes, loo
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("run", metavar="RUN.mcap", help="the run log (a file that was never finished is read too), or a .tlog, .bin or .ulg")
+    parser.add_argument(
+        "run", metavar="RUN.mcap", help="the run log (a file that was never finished is read too), or a .tlog/.bin/.ulg"
+    )
     parser.add_argument("--json", action="store_true", help="print the results as JSON")
     parser.add_argument("--plot", metavar="FILE.png", help="draw flown and predicted responses and the commands (needs matplotlib)")
 

@@ -12,8 +12,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     info = sub.add_parser(
         "info",
         help="Duration, channels, counts and rates, drops, finished or recovered, controller hash.",
-        description="Summarise a run log. A file that was never finished (killed) is read up to its last complete chunk. "
-        "A .tlog, DataFlash .bin or PX4 .ulg is imported first (see `log import`).",
+        description="Summarise a run log. A file that was never finished (killed) is read up to its last "
+        "complete chunk. A .tlog, DataFlash .bin or PX4 .ulg is imported first (see `log import`).",
     )
     info.add_argument("run", metavar="RUN", help="the run log (.mcap), or a .tlog, .bin or .ulg")
     info.add_argument("--json", action="store_true", help="print the summary as JSON")

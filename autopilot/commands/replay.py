@@ -85,8 +85,10 @@ def _what_if(args: argparse.Namespace, run_log: object, controller_text: str | N
     from logs.errors import LogError
 
     if controller_text is None or args.out:
-        raise LogError(f"{args.run} is a foreign log: replay it with --controller FILE (the what-if of that controller "
-                       "on its telemetry); it has no controller of ours to re-execute, and --out is not available for it")
+        raise LogError(
+            f"{args.run} is a foreign log: replay it with --controller FILE (the what-if of that controller on its "
+            "telemetry); it has no controller of ours to re-execute, and --out is not available for it"
+        )
     result = what_if(run_log, controller_text, source=args.controller)
     print(json.dumps(result, indent=2) if args.json else format_what_if(result))
     return 0

@@ -21,18 +21,28 @@ def hold_setpoints(arrays: dict[str, dict[str, np.ndarray]]) -> str:
     for field, band in BANDS.items():
         setpoint[field] = held_on_plateaus(t, setpoint[field], band=band)
     bands = ", ".join(f"{f} {b:g}" for f, b in BANDS.items())
-    return f"from the log's own targets held on plateaus (within {bands}, at least {MIN_HOLD_S:g} s; logs.foreign.steps)"
+    return (
+        f"from the log's own targets held on plateaus (within {bands}, at least {MIN_HOLD_S:g} s; logs.foreign.steps)"
+    )
 
 
 def imported_actuators(command: Mapping[str, np.ndarray], missing: Mapping[str, str]) -> dict[str, Any]:
     """The logged outputs' ranges in their own units; limits and saturation are not in a foreign log."""
     out: dict[str, Any] = {}
-    for name, field, unit in (("elevator", "elevator_norm", "-1..1 (elevator_norm)"), ("throttle", "throttle_norm", "0..1")):
+    for name, field, unit in (
+        ("elevator", "elevator_norm", "-1..1 (elevator_norm)"),
+        ("throttle", "throttle_norm", "0..1"),
+    ):
         x = np.asarray(command.get(field, np.zeros(0)), dtype=float)
         x = x[np.isfinite(x)]
         if not len(x):
-            out[name] = {"unit": unit, "min": None, "max": None, "peak_abs": None,
-                         "missing": missing.get(f"output {field}", "not in the log")}
+            out[name] = {
+                "unit": unit,
+                "min": None,
+                "max": None,
+                "peak_abs": None,
+                "missing": missing.get(f"output {field}", "not in the log"),
+            }
             continue
         out[name] = {"unit": unit, "min": float(x.min()), "max": float(x.max()), "peak_abs": float(np.abs(x).max())}
     engaged = np.asarray(command["engaged"], dtype=bool)

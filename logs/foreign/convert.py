@@ -71,8 +71,10 @@ def _ticks(log: ForeignLog) -> np.ndarray:
     series = {name: log.measurement(name) for name in MEASUREMENTS}
     missing = [name for name, s in series.items() if s is None]
     if missing:
-        raise LogFormatError(f"{log.path}: the log has no {' and no '.join(missing)} measurement; "
-                             f"a run log needs both (found: {', '.join(log.sources) or 'nothing'})")
+        raise LogFormatError(
+            f"{log.path}: the log has no {' and no '.join(missing)} measurement; "
+            f"a run log needs both (found: {', '.join(log.sources) or 'nothing'})"
+        )
     start = max(s.t_us[0] for s in series.values())
     t = series["pitch_rad"].t_us
     return t[t >= start]
@@ -94,7 +96,9 @@ def _tick_columns(log: ForeignLog, t: np.ndarray) -> dict[str, dict[str, list[An
     elevator, throttle = at(log.outputs.get("elevator_norm")), at(log.outputs.get("throttle_norm"))
     command = {
         "engaged": list(np.isfinite(elevator) | np.isfinite(throttle)),
-        "elevator_norm": _null(elevator), "throttle_norm": _null(throttle), "elevator_rad": [None] * len(t),
+        "elevator_norm": _null(elevator),
+        "throttle_norm": _null(throttle),
+        "elevator_rad": [None] * len(t),
     }
     return {channels.SETPOINT.topic: setpoint, channels.CONTROLLER_STATE.topic: state, channels.COMMAND.topic: command}
 
@@ -105,7 +109,8 @@ def _metadata(log: ForeignLog, command_line: str | None) -> dict[str, str]:
         "import_format": log.format,
         "import_source": log.path.name,
         "import_source_sha256": digest,
-        "import_clock": log.clock + ("" if log.wall_ns0 is not None else "; wall clock unknown: log times are boot times"),
+        "import_clock": log.clock
+        + ("" if log.wall_ns0 is not None else "; wall clock unknown: log times are boot times"),
         "import_sources": json.dumps(log.sources, sort_keys=True),
         "import_missing": json.dumps(log.missing, sort_keys=True),
         "command_line": command_line if command_line is not None else shlex.join(sys.argv),
@@ -121,8 +126,12 @@ def write_run_log(log: ForeignLog, out: str | Path, *, command_line: str | None 
     wall0 = log.wall_ns0 if log.wall_ns0 is not None else 0
     t0_ns = int(t[0]) * 1000
     recorder = McapRecorder.create(
-        Path(out), aircraft_name=log.vehicle or log.format, metadata=_metadata(log, command_line),
-        queue_size=len(records) + 16, fsync=False, run_clock=(wall0 + t0_ns, t0_ns),
+        Path(out),
+        aircraft_name=log.vehicle or log.format,
+        metadata=_metadata(log, command_line),
+        queue_size=len(records) + 16,
+        fsync=False,
+        run_clock=(wall0 + t0_ns, t0_ns),
         channels=channels.IMPORTED_CHANNELS,
     )
     with recorder:
@@ -145,7 +154,7 @@ def _records(log: ForeignLog, t: np.ndarray) -> list[tuple[str, int, Any]]:
         extra = {"output": OUTPUT_IMPORTED} if topic == channels.COMMAND.topic else {}
         extra.update({"error_model": [], "x": []} if topic == channels.CONTROLLER_STATE.topic else {})
         names = list(columns)
-        for k, (t_us, f) in enumerate(zip(t.tolist(), flight.tolist())):
+        for k, (t_us, f) in enumerate(zip(t.tolist(), flight.tolist(), strict=True)):
             payload = {"tick": k, "tick_mono_ns": t_us * 1000, "flight_time_s": f, **extra}
             payload.update({name: columns[name][k] for name in names})
             out.append((topic, t_us * 1000, payload))
@@ -153,16 +162,32 @@ def _records(log: ForeignLog, t: np.ndarray) -> list[tuple[str, int, Any]]:
         names = list(group.columns)
         vt = group.vehicle_time_us
         for k, t_us in enumerate(group.t_us.tolist()):
-            payload = {"arrival_mono_ns": t_us * 1000, "message": group.message,
-                       "vehicle_time_us": None if vt is None else float(vt[k]), "accepted": True, "reject_reason": None}
+            payload = {
+                "arrival_mono_ns": t_us * 1000,
+                "message": group.message,
+                "vehicle_time_us": None if vt is None else float(vt[k]),
+                "accepted": True,
+                "reject_reason": None,
+            }
             payload.update({name: _null(group.columns[name][k : k + 1])[0] for name in names})
             out.append((channels.TELEMETRY.topic, t_us * 1000, payload))
     wall0 = log.wall_ns0 or 0
     for e in log.events:
         wall = wall0 + e.t_us * 1000
-        out.append((channels.EVENTS.topic, e.t_us * 1000, {
-            "timestamp": {"sec": wall // 1_000_000_000, "nsec": wall % 1_000_000_000}, "level": channels.LEVEL_INFO,
-            "message": e.message, "name": e.name, "file": log.path.name, "line": 0}))
+        out.append(
+            (
+                channels.EVENTS.topic,
+                e.t_us * 1000,
+                {
+                    "timestamp": {"sec": wall // 1_000_000_000, "nsec": wall % 1_000_000_000},
+                    "level": channels.LEVEL_INFO,
+                    "message": e.message,
+                    "name": e.name,
+                    "file": log.path.name,
+                    "line": 0,
+                },
+            )
+        )
     for t_us, from_vehicle, frame in log.raw:
         out.append((channels.MAVLINK_IN.topic if from_vehicle else channels.MAVLINK_OUT.topic, t_us * 1000, frame))
     out.sort(key=lambda r: r[1])

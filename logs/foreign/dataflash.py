@@ -33,9 +33,17 @@ from logs.foreign.servo import servo_outputs
 
 #: Message type -> the fields read of it (besides ``TimeUS``); reading only these is twice as fast as ``to_dict``.
 WANTED = {
-    "ATT": ("Pitch", "Roll", "DesPitch"), "ARSP": ("Airspeed",), "CTUN": ("As", "ThO"), "TECS": ("spdem",),
-    "AETR": ("Elev", "Thr"), "RCOU": tuple(f"C{n}" for n in range(1, 15)), "GPS": ("Spd", "Alt", "VZ"),
-    "PARM": ("Name", "Value"), "MODE": ("Mode", "Rsn"), "MSG": ("Message",), "VER": ("FWS",),
+    "ATT": ("Pitch", "Roll", "DesPitch"),
+    "ARSP": ("Airspeed",),
+    "CTUN": ("As", "ThO"),
+    "TECS": ("spdem",),
+    "AETR": ("Elev", "Thr"),
+    "RCOU": tuple(f"C{n}" for n in range(1, 15)),
+    "GPS": ("Spd", "Alt", "VZ"),
+    "PARM": ("Name", "Value"),
+    "MODE": ("Mode", "Rsn"),
+    "MSG": ("Message",),
+    "VER": ("FWS",),
 }
 AETR_FULL_SCALE = 4500.0
 
@@ -47,13 +55,19 @@ def read_dataflash(path: Path) -> ForeignLog:
         raise LogFormatError(f"{path}: no ATT messages in this DataFlash log (is LOG_BITMASK logging attitude?)")
     version = next((str(m.get("FWS", "")) for m in rows.get("VER", [])), "")
     log = ForeignLog(
-        format="dataflash", path=path, clock="DataFlash TimeUS: microseconds since the autopilot booted",
-        vehicle=f"ArduPilot {version}".strip(), wall_ns0=wall_ns0,
+        format="dataflash",
+        path=path,
+        clock="DataFlash TimeUS: microseconds since the autopilot booted",
+        vehicle=f"ArduPilot {version}".strip(),
+        wall_ns0=wall_ns0,
     )
     _telemetry(log, rows)
     t, c = _columns(rows.get("TECS", []), {"spdem": "spdem"})
-    log.add_target("airspeed_m_s", Series(t, c["spdem"], "TECS.spdem") if len(t) else None,
-                   "no TECS messages: the flight was in no mode with a speed demand")
+    log.add_target(
+        "airspeed_m_s",
+        Series(t, c["spdem"], "TECS.spdem") if len(t) else None,
+        "no TECS messages: the flight was in no mode with a speed demand",
+    )
     t, c = _columns(rows["ATT"], {"DesPitch": "DesPitch"})
     log.add_target("pitch_rad", Series(t, np.radians(c["DesPitch"]), "ATT.DesPitch"), "")
     _outputs(log, rows)
@@ -73,7 +87,7 @@ def _scan(path: Path) -> tuple[dict[str, list[dict[str, Any]]], int | None]:
         reader = DFReader.DFReader_binary(str(path), zero_time_base=False)
     except OSError as exc:
         raise LogFormatError(f"cannot read {path}: {exc.strerror}") from exc
-    except Exception as exc:  # noqa: BLE001 - DFReader raises bare Exceptions on a file it cannot parse
+    except Exception as exc:
         raise LogFormatError(f"{path} is not a DataFlash log pymavlink can read: {exc}") from exc
     rows: dict[str, list[dict[str, Any]]] = defaultdict(list)
     first_wall = None
@@ -83,7 +97,7 @@ def _scan(path: Path) -> tuple[dict[str, list[dict[str, Any]]], int | None]:
         rows[kind].append({f: getattr(msg, f) for f in ("TimeUS", *WANTED[kind]) if f in names})
         if first_wall is None and msg.get_type() == "ATT":
             # DFReader's wall clock (GPS time when known) at TimeUS 0
-            first_wall = int(round(msg._timestamp * 1e9)) - int(msg.TimeUS) * 1000 if msg._timestamp > 1e9 else None
+            first_wall = round(msg._timestamp * 1e9) - int(msg.TimeUS) * 1000 if msg._timestamp > 1e9 else None
     return rows, first_wall
 
 
@@ -91,12 +105,16 @@ def _columns(rows: list[dict[str, Any]], fields: dict[str, str]) -> tuple[np.nda
     rows = [r for r in rows if all(f in r for f in fields.values())]
     t = np.array([r["TimeUS"] for r in rows], dtype=np.int64)
     t, *values = ordered(t, *(np.array([r[f] for r in rows], dtype=float) for f in fields.values()))
-    return t, dict(zip(fields, values))
+    return t, dict(zip(fields, values, strict=True))
 
 
 def _telemetry(log: ForeignLog, rows: dict[str, list[dict[str, Any]]]) -> None:
     t, c = _columns(rows["ATT"], {"pitch": "Pitch", "roll": "Roll"})
-    log.telemetry.append(TelemetryGroup("ATT", t, t.astype(float), {"pitch_rad": np.radians(c["pitch"]), "roll_rad": np.radians(c["roll"])}))
+    log.telemetry.append(
+        TelemetryGroup(
+            "ATT", t, t.astype(float), {"pitch_rad": np.radians(c["pitch"]), "roll_rad": np.radians(c["roll"])}
+        )
+    )
     t, c = _columns(rows.get("ARSP", []), {"airspeed_m_s": "Airspeed"})
     if not len(t):
         t, c = _columns(rows.get("CTUN", []), {"airspeed_m_s": "As"})
@@ -122,5 +140,3 @@ def _outputs(log: ForeignLog, rows: dict[str, list[dict[str, Any]]]) -> None:
     t = np.array([r["TimeUS"] for r in servo], dtype=np.int64)
     pwm = {n: np.array([r.get(f"C{n}", 0) for r in servo], dtype=float) for n in range(1, 15)}
     servo_outputs(log, t, pwm, params, source="RCOU.C{n}")
-
-

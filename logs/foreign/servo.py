@@ -26,7 +26,9 @@ def channel_of(params: dict[str, float], function: int) -> int | None:
     return None
 
 
-def servo_outputs(log: ForeignLog, t_us: np.ndarray, pwm: dict[int, np.ndarray], params: dict[str, float], *, source: str) -> None:
+def servo_outputs(
+    log: ForeignLog, t_us: np.ndarray, pwm: dict[int, np.ndarray], params: dict[str, float], *, source: str
+) -> None:
     """Add ``elevator_norm`` and ``throttle_norm`` to ``log`` from servo PWM, or say why not."""
     if not len(t_us):
         for name in ("elevator_norm", "throttle_norm"):
@@ -37,7 +39,11 @@ def servo_outputs(log: ForeignLog, t_us: np.ndarray, pwm: dict[int, np.ndarray],
         n = channel_of(params, function)
         keys = [f"SERVO{n}_{k}" for k in ("MIN", "TRIM", "MAX", "REVERSED")]
         if n is None or n not in pwm or any(k not in params for k in keys):
-            log.add_output(name, None, f"the log has no SERVOn_FUNCTION = {function} with its SERVOn_MIN/TRIM/MAX/REVERSED parameters")
+            log.add_output(
+                name,
+                None,
+                f"the log has no SERVOn_FUNCTION = {function} with its SERVOn_MIN/TRIM/MAX/REVERSED parameters",
+            )
             continue
         lo, trim, hi, reversed_ = (params[k] for k in keys)
         value = pwm[n][order]

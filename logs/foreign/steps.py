@@ -23,12 +23,15 @@ from __future__ import annotations
 
 import numpy as np
 
-#: Plateau bands per setpoint field (its unit; under the 0.5 m/s and 0.02 rad steps of our scenarios), and the shortest plateau.
+#: Plateau bands per setpoint field, in its unit (under our scenarios' 0.5 m/s and 0.02 rad steps),
+#: and the shortest plateau.
 BANDS = {"airspeed_m_s": 0.2, "pitch_rad": 0.005}
 MIN_HOLD_S = 1.0
 
 
-def plateaus(t_s: np.ndarray, r: np.ndarray, *, band: float, min_hold_s: float = MIN_HOLD_S) -> list[tuple[int, int, float]]:
+def plateaus(
+    t_s: np.ndarray, r: np.ndarray, *, band: float, min_hold_s: float = MIN_HOLD_S
+) -> list[tuple[int, int, float]]:
     """``(first, last, value)`` index ranges of the plateaus of ``r``, merged as the module docstring says."""
     found: list[tuple[int, int, float]] = []
     n, i = len(r), 0

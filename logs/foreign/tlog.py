@@ -41,7 +41,15 @@ import numpy as np
 from logs.errors import LogFormatError
 from logs.foreign.series import Event, ForeignLog, Series, TelemetryGroup, ordered
 from logs.foreign.servo import servo_outputs
-from logs.foreign.tlog_export import INCOMPAT_SIGNED, SIGNATURE_LEN, STX_V1, STX_V2, V1_OVERHEAD, V2_OVERHEAD, split_frames
+from logs.foreign.tlog_export import (
+    INCOMPAT_SIGNED,
+    SIGNATURE_LEN,
+    STX_V1,
+    STX_V2,
+    V1_OVERHEAD,
+    V2_OVERHEAD,
+    split_frames,
+)
 
 MAV_TYPE_GCS = 6
 MAV_AUTOPILOT_INVALID = 8
@@ -58,8 +66,12 @@ def read_tlog(path: Path) -> ForeignLog:
         raise LogFormatError(f"{path}: no vehicle HEARTBEAT (a system that is not a ground station) in this .tlog")
     sysid, autopilot = vehicle
     log = ForeignLog(
-        format="tlog", path=path, clock="tlog timestamps: microseconds since the Unix epoch",
-        vehicle=f"MAVLink system {sysid} (autopilot {autopilot})", wall_ns0=0, raw=raw,
+        format="tlog",
+        path=path,
+        clock="tlog timestamps: microseconds since the Unix epoch",
+        vehicle=f"MAVLink system {sysid} (autopilot {autopilot})",
+        wall_ns0=0,
+        raw=raw,
     )
     mine = {k: [(t, m) for t, m in v if m.get_srcSystem() == sysid] for k, v in messages.items()}
     _telemetry(log, mine)
@@ -71,8 +83,20 @@ def read_tlog(path: Path) -> ForeignLog:
 
 
 #: The message types read (the others are kept as raw frames only, not decoded).
-DECODED = ("ATTITUDE", "VFR_HUD", "NAV_CONTROLLER_OUTPUT", "ATTITUDE_TARGET", "SERVO_OUTPUT_RAW", "HEARTBEAT",
-           "STATUSTEXT", "COMMAND_ACK", "COMMAND_LONG", "COMMAND_INT", "PARAM_VALUE", "HIL_ACTUATOR_CONTROLS")
+DECODED = (
+    "ATTITUDE",
+    "VFR_HUD",
+    "NAV_CONTROLLER_OUTPUT",
+    "ATTITUDE_TARGET",
+    "SERVO_OUTPUT_RAW",
+    "HEARTBEAT",
+    "STATUSTEXT",
+    "COMMAND_ACK",
+    "COMMAND_LONG",
+    "COMMAND_INT",
+    "PARAM_VALUE",
+    "HIL_ACTUATOR_CONTROLS",
+)
 _TIMESTAMP = struct.Struct(">Q")
 
 
@@ -124,7 +148,12 @@ def _scan(path: Path) -> tuple[dict[str, list[tuple[int, Any]]], list[tuple[int,
         except ardupilotmega.MAVError:
             continue  # a damaged frame (CRC): skipped, its raw bytes kept
         kind = msg.get_type()
-        if vehicle is None and kind == "HEARTBEAT" and msg.type != MAV_TYPE_GCS and msg.autopilot != MAV_AUTOPILOT_INVALID:
+        if (
+            vehicle is None
+            and kind == "HEARTBEAT"
+            and msg.type != MAV_TYPE_GCS
+            and msg.autopilot != MAV_AUTOPILOT_INVALID
+        ):
             vehicle = (msg.get_srcSystem(), msg.autopilot)
         messages[kind].append((t_us, msg))
     sysid = vehicle[0] if vehicle else None
@@ -135,18 +164,32 @@ def _columns(samples: list[tuple[int, Any]], fields: dict[str, Any]) -> tuple[np
     t = np.array([s[0] for s in samples], dtype=np.int64)
     columns = {name: np.array([get(m) for _, m in samples], dtype=float) for name, get in fields.items()}
     t, *values = ordered(t, *columns.values())
-    return t, dict(zip(columns, values))
+    return t, dict(zip(columns, values, strict=True))
 
 
 def _telemetry(log: ForeignLog, mine: dict[str, list[tuple[int, Any]]]) -> None:
     if mine.get("ATTITUDE"):
-        t, c = _columns(mine["ATTITUDE"], {"pitch_rad": lambda m: m.pitch, "roll_rad": lambda m: m.roll,
-                                           "pitch_rate_rad_s": lambda m: m.pitchspeed, "boot": lambda m: m.time_boot_ms})
+        t, c = _columns(
+            mine["ATTITUDE"],
+            {
+                "pitch_rad": lambda m: m.pitch,
+                "roll_rad": lambda m: m.roll,
+                "pitch_rate_rad_s": lambda m: m.pitchspeed,
+                "boot": lambda m: m.time_boot_ms,
+            },
+        )
         log.telemetry.append(TelemetryGroup("ATTITUDE", t, c.pop("boot") * 1000.0, c))
     if mine.get("VFR_HUD"):
-        t, c = _columns(mine["VFR_HUD"], {"airspeed_m_s": lambda m: m.airspeed, "groundspeed_m_s": lambda m: m.groundspeed,
-                                          "altitude_m": lambda m: m.alt, "climb_m_s": lambda m: m.climb,
-                                          "throttle_pct": lambda m: m.throttle})
+        t, c = _columns(
+            mine["VFR_HUD"],
+            {
+                "airspeed_m_s": lambda m: m.airspeed,
+                "groundspeed_m_s": lambda m: m.groundspeed,
+                "altitude_m": lambda m: m.alt,
+                "climb_m_s": lambda m: m.climb,
+                "throttle_pct": lambda m: m.throttle,
+            },
+        )
         log.telemetry.append(TelemetryGroup("VFR_HUD", t, None, c))
 
 
@@ -160,13 +203,17 @@ def _targets(log: ForeignLog, mine: dict, everyone: dict, *, ardupilot: bool) ->
         if measured is not None:
             scale = 0.01 if ardupilot else 1.0
             unit = "cm/s (ArduPilot)" if ardupilot else "m/s"
-            airspeed = Series(t, measured.at(t) + scale * c["error"], f"VFR_HUD.airspeed + NAV_CONTROLLER_OUTPUT.aspd_error [{unit}]")
+            airspeed = Series(
+                t, measured.at(t) + scale * c["error"], f"VFR_HUD.airspeed + NAV_CONTROLLER_OUTPUT.aspd_error [{unit}]"
+            )
     elif mine.get("ATTITUDE_TARGET"):
         t, c = _columns(mine["ATTITUDE_TARGET"], {"pitch": lambda m: _pitch_of(m.q)})
         pitch = Series(t, c["pitch"], "ATTITUDE_TARGET.q")
     if airspeed is None:
         airspeed = _accepted_speed_changes(everyone, mine.get("COMMAND_ACK", []))
-    log.add_target("airspeed_m_s", airspeed, "no NAV_CONTROLLER_OUTPUT and no accepted MAV_CMD_DO_CHANGE_SPEED in the log")
+    log.add_target(
+        "airspeed_m_s", airspeed, "no NAV_CONTROLLER_OUTPUT and no accepted MAV_CMD_DO_CHANGE_SPEED in the log"
+    )
     log.add_target("pitch_rad", pitch, "no NAV_CONTROLLER_OUTPUT or ATTITUDE_TARGET from the vehicle in the log")
 
 
@@ -177,8 +224,12 @@ def _pitch_of(q: Any) -> float:
 
 def _accepted_speed_changes(everyone: dict, acks: list[tuple[int, Any]]) -> Series | None:
     """Airspeed targets of DO_CHANGE_SPEED commands, each from the vehicle's ACCEPTED acknowledgement on."""
-    asked = [(t, m) for kind in ("COMMAND_LONG", "COMMAND_INT") for t, m in everyone.get(kind, [])
-             if m.command == MAV_CMD_DO_CHANGE_SPEED and int(m.param1) in (0, 1) and m.param2 > 0]
+    asked = [
+        (t, m)
+        for kind in ("COMMAND_LONG", "COMMAND_INT")
+        for t, m in everyone.get(kind, [])
+        if m.command == MAV_CMD_DO_CHANGE_SPEED and int(m.param1) in (0, 1) and m.param2 > 0
+    ]
     asked.sort(key=lambda s: s[0])
     times, values = [], []
     for t_ack, ack in acks:
@@ -195,7 +246,9 @@ def _accepted_speed_changes(everyone: dict, acks: list[tuple[int, Any]]) -> Seri
 
 def _outputs(log: ForeignLog, mine: dict, hil: list[tuple[int, Any]]) -> None:
     if hil:
-        t, c = _columns(hil, {"e": lambda m: m.controls[HIL_INDEX_ELEVATOR], "t": lambda m: m.controls[HIL_INDEX_THROTTLE]})
+        t, c = _columns(
+            hil, {"e": lambda m: m.controls[HIL_INDEX_ELEVATOR], "t": lambda m: m.controls[HIL_INDEX_THROTTLE]}
+        )
         log.add_output("elevator_norm", Series(t, c["e"], "HIL_ACTUATOR_CONTROLS.controls[1]"), "")
         log.add_output("throttle_norm", Series(t, c["t"], "HIL_ACTUATOR_CONTROLS.controls[3]"), "")
         return
@@ -216,8 +269,14 @@ def _events(log: ForeignLog, mine: dict, everyone: dict) -> None:
         log.events.append(Event(t, "statustext", f"severity {m.severity}: {m.text}"))
     for kind in ("COMMAND_LONG", "COMMAND_INT"):
         for t, m in everyone.get(kind, []):
-            log.events.append(Event(t, "command", f"{kind} command {m.command} from system {m.get_srcSystem()} "
-                                                  f"to {m.target_system}: param1 {m.param1:g} param2 {m.param2:g}"))
+            log.events.append(
+                Event(
+                    t,
+                    "command",
+                    f"{kind} command {m.command} from system {m.get_srcSystem()} "
+                    f"to {m.target_system}: param1 {m.param1:g} param2 {m.param2:g}",
+                )
+            )
     for t, m in mine.get("COMMAND_ACK", []):
         log.events.append(Event(t, "command_ack", f"COMMAND_ACK command {m.command} result {m.result}"))
     log.events.sort(key=lambda e: e.t_us)

@@ -65,7 +65,9 @@ def export_tlog(run: Run, out: str | Path) -> TlogExport:
     out = Path(out)
     have = [t for t in (MAVLINK_IN.topic, MAVLINK_OUT.topic) if run.counts.get(t, 0)]
     if not have:
-        raise LogFormatError(f"run log {run.path} has no raw MAVLink (/mavlink/in, /mavlink/out): nothing to write as a .tlog")
+        raise LogFormatError(
+            f"run log {run.path} has no raw MAVLink (/mavlink/in, /mavlink/out): nothing to write as a .tlog"
+        )
     arrays = run.arrays_many(have)
     times = np.concatenate([arrays[t]["log_time_ns"] for t in have])
     datas = [d for t in have for d in arrays[t]["data"]]

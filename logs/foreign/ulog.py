@@ -27,9 +27,20 @@ import numpy as np
 from logs.errors import LogFormatError
 from logs.foreign.series import Event, ForeignLog, Series, TelemetryGroup, ordered
 
-TOPICS = ("vehicle_attitude", "vehicle_angular_velocity", "airspeed_validated", "vehicle_local_position",
-          "vehicle_global_position", "tecs_status", "vehicle_attitude_setpoint", "vehicle_torque_setpoint",
-          "vehicle_thrust_setpoint", "actuator_controls_0", "vehicle_gps_position", "sensor_gps")
+TOPICS = (
+    "vehicle_attitude",
+    "vehicle_angular_velocity",
+    "airspeed_validated",
+    "vehicle_local_position",
+    "vehicle_global_position",
+    "tecs_status",
+    "vehicle_attitude_setpoint",
+    "vehicle_torque_setpoint",
+    "vehicle_thrust_setpoint",
+    "actuator_controls_0",
+    "vehicle_gps_position",
+    "sensor_gps",
+)
 
 
 def read_ulog(path: Path) -> ForeignLog:
@@ -40,15 +51,18 @@ def read_ulog(path: Path) -> ForeignLog:
         ulog = ULog(str(path), list(TOPICS))
     except OSError as exc:
         raise LogFormatError(f"cannot read {path}: {exc.strerror}") from exc
-    except Exception as exc:  # noqa: BLE001 - pyulog raises plain Exceptions for files it cannot parse
+    except Exception as exc:
         raise LogFormatError(f"{path} is not a ULog pyulog can read: {exc}") from exc
     topics = {d.name: d.data for d in ulog.data_list if d.multi_id == 0}
     if "vehicle_attitude" not in topics:
         raise LogFormatError(f"{path}: no vehicle_attitude topic in this ULog")
     info = ulog.msg_info_dict
     log = ForeignLog(
-        format="ulog", path=path, clock="ULog timestamp: microseconds since the autopilot booted",
-        vehicle=f"{info.get('sys_name', 'PX4')} {info.get('ver_sw', '')}".strip(), wall_ns0=_wall(topics),
+        format="ulog",
+        path=path,
+        clock="ULog timestamp: microseconds since the autopilot booted",
+        vehicle=f"{info.get('sys_name', 'PX4')} {info.get('ver_sw', '')}".strip(),
+        wall_ns0=_wall(topics),
     )
     _telemetry(log, topics)
     _targets(log, topics)
@@ -82,7 +96,7 @@ def _group(log: ForeignLog, name: str, d: dict[str, np.ndarray] | None, columns:
     if d is None:
         return
     t, *values = ordered(d["timestamp"], *columns.values())
-    log.telemetry.append(TelemetryGroup(name, t, t.astype(float), dict(zip(columns, values))))
+    log.telemetry.append(TelemetryGroup(name, t, t.astype(float), dict(zip(columns, values, strict=True))))
 
 
 def _telemetry(log: ForeignLog, topics: dict[str, dict[str, np.ndarray]]) -> None:
@@ -98,7 +112,12 @@ def _telemetry(log: ForeignLog, topics: dict[str, dict[str, np.ndarray]]) -> Non
         _group(log, "airspeed_validated", air, {"airspeed_m_s": air[key]})
     pos = topics.get("vehicle_local_position")
     if pos is not None and {"vx", "vy", "vz"} <= set(pos):
-        _group(log, "vehicle_local_position", pos, {"groundspeed_m_s": np.hypot(pos["vx"], pos["vy"]), "climb_m_s": -pos["vz"]})
+        _group(
+            log,
+            "vehicle_local_position",
+            pos,
+            {"groundspeed_m_s": np.hypot(pos["vx"], pos["vy"]), "climb_m_s": -pos["vz"]},
+        )
     glob = topics.get("vehicle_global_position")
     if glob is not None and "alt" in glob:
         _group(log, "vehicle_global_position", glob, {"altitude_m": glob["alt"]})
@@ -128,13 +147,25 @@ def _targets(log: ForeignLog, topics: dict[str, dict[str, np.ndarray]]) -> None:
 def _outputs(log: ForeignLog, topics: dict[str, dict[str, np.ndarray]]) -> None:
     torque, thrust = topics.get("vehicle_torque_setpoint"), topics.get("vehicle_thrust_setpoint")
     if torque is not None or thrust is not None:
-        log.add_output("elevator_norm", _series(torque, "xyz[1]", "-vehicle_torque_setpoint.xyz[1]", -1.0),
-                       "no vehicle_torque_setpoint in the log")
-        log.add_output("throttle_norm", _series(thrust, "xyz[0]", "vehicle_thrust_setpoint.xyz[0]"),
-                       "no vehicle_thrust_setpoint in the log")
+        log.add_output(
+            "elevator_norm",
+            _series(torque, "xyz[1]", "-vehicle_torque_setpoint.xyz[1]", -1.0),
+            "no vehicle_torque_setpoint in the log",
+        )
+        log.add_output(
+            "throttle_norm",
+            _series(thrust, "xyz[0]", "vehicle_thrust_setpoint.xyz[0]"),
+            "no vehicle_thrust_setpoint in the log",
+        )
         return
     controls = topics.get("actuator_controls_0")
-    log.add_output("elevator_norm", _series(controls, "control[1]", "-actuator_controls_0.control[1]", -1.0),
-                   "no vehicle_torque_setpoint or actuator_controls_0 in the log")
-    log.add_output("throttle_norm", _series(controls, "control[3]", "actuator_controls_0.control[3]"),
-                   "no vehicle_thrust_setpoint or actuator_controls_0 in the log")
+    log.add_output(
+        "elevator_norm",
+        _series(controls, "control[1]", "-actuator_controls_0.control[1]", -1.0),
+        "no vehicle_torque_setpoint or actuator_controls_0 in the log",
+    )
+    log.add_output(
+        "throttle_norm",
+        _series(controls, "control[3]", "actuator_controls_0.control[3]"),
+        "no vehicle_thrust_setpoint or actuator_controls_0 in the log",
+    )

@@ -60,10 +60,36 @@ def test_samples_are_small_and_documented() -> None:
 @pytest.mark.parametrize(
     ("path", "fmt", "sources"),
     [
-        (SITL_TLOG, "tlog", {"target pitch_rad": "NAV_CONTROLLER_OUTPUT.nav_pitch", "output elevator_norm": "SERVO_OUTPUT_RAW.servo2_raw"}),
-        (SIM_TLOG, "tlog", {"output elevator_norm": "HIL_ACTUATOR_CONTROLS.controls[1]", "measurement pitch_rad": "ATTITUDE"}),
-        (BIN, "dataflash", {"target airspeed_m_s": "TECS.spdem", "target pitch_rad": "ATT.DesPitch", "output elevator_norm": "-AETR.Elev/4500"}),
-        (ULG, "ulog", {"target airspeed_m_s": "tecs_status.equivalent_airspeed_sp", "output throttle_norm": "vehicle_thrust_setpoint.xyz[0]"}),
+        (
+            SITL_TLOG,
+            "tlog",
+            {
+                "target pitch_rad": "NAV_CONTROLLER_OUTPUT.nav_pitch",
+                "output elevator_norm": "SERVO_OUTPUT_RAW.servo2_raw",
+            },
+        ),
+        (
+            SIM_TLOG,
+            "tlog",
+            {"output elevator_norm": "HIL_ACTUATOR_CONTROLS.controls[1]", "measurement pitch_rad": "ATTITUDE"},
+        ),
+        (
+            BIN,
+            "dataflash",
+            {
+                "target airspeed_m_s": "TECS.spdem",
+                "target pitch_rad": "ATT.DesPitch",
+                "output elevator_norm": "-AETR.Elev/4500",
+            },
+        ),
+        (
+            ULG,
+            "ulog",
+            {
+                "target airspeed_m_s": "tecs_status.equivalent_airspeed_sp",
+                "output throttle_norm": "vehicle_thrust_setpoint.xyz[0]",
+            },
+        ),
     ],
 )
 def test_each_reader_says_where_each_value_came_from(path: Path, fmt: str, sources: dict[str, str]) -> None:
@@ -92,15 +118,22 @@ def test_missing_values_are_said_and_never_filled_in(tmp_path: Path) -> None:
 
 def _type_ok(value: object, kinds: object) -> bool:
     allowed = set(kinds) if isinstance(kinds, list) else {kinds}
-    checks = {"null": value is None, "boolean": isinstance(value, bool), "string": isinstance(value, str),
-              "integer": isinstance(value, int) and not isinstance(value, bool),
-              "number": isinstance(value, (int, float)) and not isinstance(value, bool),
-              "array": isinstance(value, list), "object": isinstance(value, dict)}
+    checks = {
+        "null": value is None,
+        "boolean": isinstance(value, bool),
+        "string": isinstance(value, str),
+        "integer": isinstance(value, int) and not isinstance(value, bool),
+        "number": isinstance(value, (int, float)) and not isinstance(value, bool),
+        "array": isinstance(value, list),
+        "object": isinstance(value, dict),
+    }
     return any(checks[k] for k in allowed)
 
 
 @pytest.mark.parametrize("kind", sorted(SAMPLES))
-def test_import_writes_a_run_log_whose_records_fit_their_schemas(kind: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+def test_import_writes_a_run_log_whose_records_fit_their_schemas(
+    kind: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     out = tmp_path / f"{kind}.mcap"
     text = _cli(capsys, "log", "import", str(SAMPLES[kind]), "--out", str(out))
     assert f"Wrote {out}" in text
@@ -157,7 +190,9 @@ def test_analyze_without_targets_finds_no_steps(capsys: pytest.CaptureFixture[st
     assert _steps(capsys, SIM_TLOG) == []
 
 
-def test_replay_what_if_reproduces_the_controller_that_flew(controller: Path, capsys: pytest.CaptureFixture[str]) -> None:
+def test_replay_what_if_reproduces_the_controller_that_flew(
+    controller: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     """The paper's controller on sample.ulg's telemetry commands what it commanded then (logged at 25 Hz: not exact)."""
     result = json.loads(_cli(capsys, "replay", str(ULG), "--controller", str(controller), "--json"))
     assert result["what_if"] and result["rate_hz"] == 50.0 and result["ticks"] == pytest.approx(1500, abs=5)
@@ -168,7 +203,7 @@ def test_replay_what_if_reproduces_the_controller_that_flew(controller: Path, ca
 
 @pytest.mark.parametrize("kind", ["tlog", "bin"])
 def test_replay_what_if_on_real_ardupilot_logs(kind: str, controller: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    """The paper's 201 m/s controller on a 20 m/s ArduPlane: it runs, compares, and shows the operating point is not its own."""
+    """The paper's 201 m/s controller on a 20 m/s ArduPlane: it runs, compares, and shows the operating point is far."""
     result = json.loads(_cli(capsys, "replay", str(SAMPLES[kind]), "--controller", str(controller), "--json"))
     airspeed = next(c for c in result["inputs"] if c["input"] == "airspeed")
     assert airspeed["measured_mean"] < 40.0 and airspeed["trim"] == pytest.approx(201.0)
@@ -199,7 +234,7 @@ def test_view_saves_a_recording_of_a_foreign_log(tmp_path: Path, capsys: pytest.
 def test_bad_input_names_the_file(tmp_path: Path) -> None:
     junk = tmp_path / "junk.tlog"
     junk.write_bytes(b"\x00" * 64)
-    with pytest.raises(LogFormatError, match="junk.tlog"):
+    with pytest.raises(LogFormatError, match=r"junk\.tlog"):
         read_foreign(junk)
     with pytest.raises(LogError, match=r"allowed suffixes: \.tlog, \.bin, \.ulg"):
         read_foreign(Path(__file__))
@@ -234,8 +269,12 @@ def test_exported_tlog_is_read_back_by_mavlogdump(tmp_path: Path, capsys: pytest
         kind = line.split(": ", 1)[1].split(" ", 1)[0] if ": " in line else None
         seen[kind] = seen.get(kind, 0) + 1
     run = open_run(run_path)
-    frames = [f for topic in (channels.MAVLINK_IN.topic, channels.MAVLINK_OUT.topic)
-              for d in run.arrays(topic)["data"] for f in split_frames(d)[0]]
+    frames = [
+        f
+        for topic in (channels.MAVLINK_IN.topic, channels.MAVLINK_OUT.topic)
+        for d in run.arrays(topic)["data"]
+        for f in split_frames(d)[0]
+    ]
     assert sum(seen.values()) == len(frames)
     msgids = [int.from_bytes(f[7:10], "little") if f[0] == 0xFD else f[5] for f in frames]
     assert seen["ATTITUDE"] == msgids.count(30) > 1000  # ATTITUDE is message 30

@@ -22,7 +22,9 @@ def mode(n):
 
 
 def speed(v):
-    m.mav.command_long_send(m.target_system, m.target_component, mavutil.mavlink.MAV_CMD_DO_CHANGE_SPEED, 0, 0, v, -1, 0, 0, 0, 0)
+    m.mav.command_long_send(
+        m.target_system, m.target_component, mavutil.mavlink.MAV_CMD_DO_CHANGE_SPEED, 0, 0, v, -1, 0, 0, 0, 0
+    )
 
 
 def wait(seconds, rc2=None):
@@ -35,7 +37,9 @@ def wait(seconds, rc2=None):
 
 time.sleep(15)  # EKF settles
 mode(13)
-m.mav.command_long_send(m.target_system, m.target_component, mavutil.mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0, 0)
+m.mav.command_long_send(
+    m.target_system, m.target_component, mavutil.mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0, 0
+)
 wait(25)
 mode(7)
 wait(10)

@@ -34,8 +34,12 @@ BOOT_US = 1_000_000
 FORMATS = {
     "vehicle_attitude": [("uint64_t", "timestamp"), ("float[4]", "q")],
     "vehicle_angular_velocity": [("uint64_t", "timestamp"), ("float[3]", "xyz")],
-    "airspeed_validated": [("uint64_t", "timestamp"), ("float", "indicated_airspeed_m_s"),
-                           ("float", "calibrated_airspeed_m_s"), ("float", "true_airspeed_m_s")],
+    "airspeed_validated": [
+        ("uint64_t", "timestamp"),
+        ("float", "indicated_airspeed_m_s"),
+        ("float", "calibrated_airspeed_m_s"),
+        ("float", "true_airspeed_m_s"),
+    ],
     "tecs_status": [("uint64_t", "timestamp"), ("float", "equivalent_airspeed_sp")],
     "vehicle_attitude_setpoint": [("uint64_t", "timestamp"), ("float[4]", "q_d")],
     "vehicle_torque_setpoint": [("uint64_t", "timestamp"), ("float[3]", "xyz")],
@@ -60,7 +64,9 @@ def quaternion(pitch: float, roll: float = 0.0) -> tuple[float, float, float, fl
 def samples(run):
     tel = run.arrays("/telemetry")
     known = np.isfinite(tel["vehicle_time_us"])  # VFR_HUD has no stamp: interpolate by arrival
-    tel["vehicle_time_us"] = np.interp(tel["arrival_mono_ns"], tel["arrival_mono_ns"][known], tel["vehicle_time_us"][known])
+    tel["vehicle_time_us"] = np.interp(
+        tel["arrival_mono_ns"], tel["arrival_mono_ns"][known], tel["vehicle_time_us"][known]
+    )
     sp, cmd = run.arrays("/setpoint"), run.arrays("/command")
     # the vehicle (simulated) clock: telemetry's own stamps; a tick's is that of the latest telemetry it had
     latest = np.searchsorted(tel["arrival_mono_ns"], sp["tick_mono_ns"][0], side="right") - 1
@@ -73,7 +79,8 @@ def samples(run):
 
     att = {k: v[tel["message"] == "ATTITUDE"] for k, v in tel.items()}
     hud = {k: v[tel["message"] == "VFR_HUD"] for k, v in tel.items()}
-    yield "vehicle_attitude", us(att), [quaternion(p, r) for p, r in zip(att["pitch_rad"], att["roll_rad"])]
+    pitch_roll = zip(att["pitch_rad"], att["roll_rad"], strict=True)
+    yield "vehicle_attitude", us(att), [quaternion(p, r) for p, r in pitch_roll]
     yield "vehicle_angular_velocity", us(att), [(0.0, q, 0.0) for q in att["pitch_rate_rad_s"]]
     yield "airspeed_validated", us(hud), [(a, a, a) for a in hud["airspeed_m_s"]]
     yield "tecs_status", us(sp), [(a,) for a in sp["airspeed_m_s"]]
@@ -89,17 +96,21 @@ def main(run_path: str, out: str) -> None:
         parts.append(message(b"F", f"{name}:{''.join(f'{t} {n};' for t, n in fields)}".encode()))
     parts.append(info("char[3]", "sys_name", b"PX4"))
     parts.append(info("char[16]", "ver_sw", b"sample-made-here"))
-    parts.append(message(b"P", bytes([len(b"float FW_AIRSPD_TRIM")]) + b"float FW_AIRSPD_TRIM" + struct.pack("<f", 201.0)))
+    parts.append(
+        message(b"P", bytes([len(b"float FW_AIRSPD_TRIM")]) + b"float FW_AIRSPD_TRIM" + struct.pack("<f", 201.0))
+    )
     ids = {name: i for i, name in enumerate(FORMATS)}
     for name, i in ids.items():
         parts.append(message(b"A", struct.pack("<BH", 0, i) + name.encode()))
     rows = []
     for name, t_us, values in samples(run):
-        for t, v in list(zip(t_us, values))[::2]:
+        for t, v in list(zip(t_us, values, strict=True))[::2]:
             rows.append((int(t), ids[name], struct.pack(f"<HQ{len(v)}f", ids[name], t, *v)))
     rows.sort(key=lambda r: (r[0], r[1]))
     parts.extend(message(b"D", body) for _, _, body in rows)
-    parts.append(message(b"L", struct.pack("<BQ", ord("6"), rows[-1][0]) + b"sample made from tests/data/sample_run.mcap"))
+    parts.append(
+        message(b"L", struct.pack("<BQ", ord("6"), rows[-1][0]) + b"sample made from tests/data/sample_run.mcap")
+    )
     with open(out, "xb") as f:
         f.write(b"".join(parts))
 

@@ -14,8 +14,25 @@ import sys
 HEAD = b"\xa3\x95"
 FMT_TYPE = 128
 FMT = struct.Struct("<BB4s16s64s")  # type, length (header included), name, format, columns
-KEEP = {"FMT", "FMTU", "UNIT", "MULT", "VER", "PARM", "MODE", "MSG", "CMD",
-        "ATT", "ARSP", "CTUN", "TECS", "AETR", "RCOU", "BARO", "GPS"}
+KEEP = {
+    "FMT",
+    "FMTU",
+    "UNIT",
+    "MULT",
+    "VER",
+    "PARM",
+    "MODE",
+    "MSG",
+    "CMD",
+    "ATT",
+    "ARSP",
+    "CTUN",
+    "TECS",
+    "AETR",
+    "RCOU",
+    "BARO",
+    "GPS",
+}
 
 
 def shrink(data: bytes) -> bytes:
