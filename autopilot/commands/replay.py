@@ -4,8 +4,6 @@ from __future__ import annotations
 
 import argparse
 
-from logs.foreign.analysis import IMPORT_KEY
-
 HELP = "Re-execute a run log's telemetry through the loop and compare the commands."
 
 #: Exit status when the run's own controller does not reproduce its commands bit for bit.
@@ -63,6 +61,7 @@ def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from logs.errors import LogError
+    from logs.foreign.analysis import IMPORT_KEY
     from logs.foreign.convert import open_any
 
     controller_text = None

@@ -14,6 +14,9 @@ Read:
   log's ``PARM`` servo parameters (``logs.foreign.servo``);
 * ``MODE`` and ``MSG`` as events.
 
+Of a sensor logged once per instance (``ARSP``, ``GPS``: field ``I``) the
+first instance (``I`` = 0) is read.
+
 Not in a DataFlash log: raw MAVLink frames (nothing for ``/mavlink/in``,
 and ``log export --tlog`` has nothing to write) and the pitch rate in
 ``ATT`` (it is not read from the IMU here).
@@ -34,12 +37,12 @@ from logs.foreign.servo import servo_outputs
 #: Message type -> the fields read of it (besides ``TimeUS``); reading only these is twice as fast as ``to_dict``.
 WANTED = {
     "ATT": ("Pitch", "Roll", "DesPitch"),
-    "ARSP": ("Airspeed",),
+    "ARSP": ("I", "Airspeed"),
     "CTUN": ("As", "ThO"),
     "TECS": ("spdem",),
     "AETR": ("Elev", "Thr"),
     "RCOU": tuple(f"C{n}" for n in range(1, 15)),
-    "GPS": ("Spd", "Alt", "VZ"),
+    "GPS": ("I", "Spd", "Alt", "VZ"),
     "PARM": ("Name", "Value"),
     "MODE": ("Mode", "Rsn"),
     "MSG": ("Message",),
@@ -94,7 +97,9 @@ def _scan(path: Path) -> tuple[dict[str, list[dict[str, Any]]], int | None]:
     while (msg := reader.recv_match(type=list(WANTED))) is not None:
         kind = msg.get_type()
         names = msg.fmt.columns
-        rows[kind].append({f: getattr(msg, f) for f in ("TimeUS", *WANTED[kind]) if f in names})
+        row = {f: getattr(msg, f) for f in ("TimeUS", *WANTED[kind]) if f in names}
+        if row.get("I", 0) == 0:  # the first instance of a sensor logged several times (ARSP, GPS)
+            rows[kind].append(row)
         if first_wall is None and msg.get_type() == "ATT":
             # DFReader's wall clock (GPS time when known) at TimeUS 0
             first_wall = round(msg._timestamp * 1e9) - int(msg.TimeUS) * 1000 if msg._timestamp > 1e9 else None
