@@ -92,7 +92,7 @@ def write_aircraft_toml(
             "# Directives stripped before loading (no socket, no output file): "
             + "; ".join(d.describe() for d in lin.stripped)
         )
-    parts = ["\n".join(header), _top(lin, name), _model(lin), _inputs(lin), _outputs(lin, kind)]
+    parts = ["\n".join(header), _top(lin, name), _model(lin), _inputs(lin), _outputs(lin, kind), _DESIGN]
     parts += [_channel(ch) for ch in channels]
     parts += [_actuators(lin), _simulator(lin), _provenance(lin)]
     return "\n\n".join(parts) + "\n"
@@ -184,6 +184,16 @@ def _outputs(lin: Linearization, kind: str) -> str:
         "sign": "positive nose up",
     }
     return _table("[[outputs]]", airspeed) + "\n" + _table("[[outputs]]", pitch)
+
+
+#: The starter choices are picked against the rigid-body model, the measured lags only checked in
+#: the sampled loop (hil.jsbsim.choices); designing them with the lags in the model needs raised
+#: degrees (``autopilot design --raise-degrees``) and other choices, which linearize does not pick yet.
+_DESIGN = (
+    "# Designed on the rigid-body model: the starter choices are not picked for the measured lags\n"
+    "# in the model (autopilot design --raise-degrees shows that design's margins).\n"
+    + '[design]\nactuators = "ignore"'
+)
 
 
 def _channel(choice: Mapping[str, Any]) -> str:
