@@ -294,6 +294,7 @@ def _synth_chunks(k0: int, k1: int, rate_hz: float) -> tuple[bytes, int]:
 
 def bench_analyze_hour(seconds: float, *, repeat: int = 1) -> dict[str, float]:
     """Medians over ``repeat`` runs of the CLI (subprocess wall) and of open_run + analyze_run in-process."""
+    from autopilot.run_log import sent_disturbances
     from logs.analyze_run import analyze_run
     from logs.reader import open_run
 
@@ -321,7 +322,7 @@ def bench_analyze_hour(seconds: float, *, repeat: int = 1) -> dict[str, float]:
             cli.append(wall_s)
             t0 = time.perf_counter()
             run = open_run(path)
-            result, _, _ = analyze_run(run)
+            result, _, _ = analyze_run(run, disturbances=sent_disturbances(run))
             in_process.append(time.perf_counter() - t0)
         size = path.stat().st_size
     assert result["ticks"] == int(seconds * 100), result["ticks"]

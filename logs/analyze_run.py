@@ -11,12 +11,19 @@ import numpy as np
 from logs.analysis import FIELDS, OPTIONAL_TOPICS, REQUIRED_TOPICS, analyze_arrays
 from logs.channels import COMMAND, SETPOINT
 from logs.foreign.analysis import IMPORT_KEY, hold_setpoints, imported_actuators
-from logs.prediction import predicted_response
+from logs.prediction import SentDisturbances, predicted_response
 from logs.reader import Run
 
 
-def analyze_run(run: Run) -> tuple[dict[str, Any], dict[str, dict[str, np.ndarray]], np.ndarray | None]:
-    """``(results, arrays, predicted)`` for ``run``; ``LogFormatError`` if it lacks the channels analyze needs."""
+def analyze_run(
+    run: Run, *, disturbances: SentDisturbances
+) -> tuple[dict[str, Any], dict[str, dict[str, np.ndarray]], np.ndarray | None]:
+    """``(results, arrays, predicted)`` for ``run``; ``LogFormatError`` if it lacks the channels analyze needs.
+
+    ``disturbances``: the impulses the run's vehicle was sent, predicted with
+    the steps (``autopilot.run_log.sent_disturbances`` reads them from the
+    run's scenario and config).
+    """
     run.require(REQUIRED_TOPICS, purpose="analyze")
     topics = [*REQUIRED_TOPICS, *(t for t in OPTIONAL_TOPICS if run.counts.get(t, 0))]
     imported = IMPORT_KEY in run.run_metadata
@@ -24,7 +31,7 @@ def analyze_run(run: Run) -> tuple[dict[str, Any], dict[str, dict[str, np.ndarra
     fields = {**FIELDS, COMMAND.topic: imported_command} if imported else FIELDS
     arrays = run.arrays_many(topics, fields=fields)
     steps_note = hold_setpoints(arrays) if imported else None
-    predicted, note = predicted_response(run, arrays[SETPOINT.topic])
+    predicted, note = predicted_response(run, arrays[SETPOINT.topic], disturbances=disturbances)
     if imported:
         with warnings.catch_warnings():  # the limited/unlimited commands are not in a foreign log: all NaN
             warnings.simplefilter("ignore", RuntimeWarning)

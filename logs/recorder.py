@@ -1,4 +1,4 @@
-"""The MCAP run-log writer: the recorder port of ``autopilot/recording.py``.
+"""The MCAP run-log writer, the recorder port of ``autopilot/recording.py`` (met structurally: no import).
 
 The control loop calls :meth:`McapRecorder.record` / :meth:`McapRecorder.record_raw`
 from its own thread. Each call only appends ``(topic, mono_ns, payload)`` to a

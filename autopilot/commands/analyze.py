@@ -29,12 +29,13 @@ def run(args: argparse.Namespace) -> int:
         os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     import json
 
+    from autopilot.run_log import sent_disturbances
     from logs.analyze_run import analyze_run
     from logs.foreign.convert import open_any
     from logs.summary import format_analysis
 
     with open_any(args.run) as run_log:
-        result, arrays, predicted = analyze_run(run_log)
+        result, arrays, predicted = analyze_run(run_log, disturbances=sent_disturbances(run_log))
     print(json.dumps(result, indent=2) if args.json else format_analysis(result), flush=True)
     if args.plot:
         from logs.plot import plot_run

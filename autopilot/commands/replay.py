@@ -97,8 +97,8 @@ def _replay(args: argparse.Namespace, run_log: object, controller_text: str | No
     import json
 
     from logs.channels import ATTACHMENT_CONTROLLER
+    from autopilot.replay import replay_run
     from logs.recorder import source_digest
-    from logs.replay import replay_run
 
     if args.out:
         from logs.recorder import McapRecorder

@@ -45,13 +45,14 @@ def write_sample(path: Path) -> None:
 
 def goldens(path: Path) -> dict[str, str]:
     """File name -> text of every golden summary of the run at ``path``."""
+    from autopilot.run_log import sent_disturbances
     from logs.analyze_run import analyze_run
     from logs.reader import open_run
     from logs.summary import format_analysis, format_info, run_info
 
     run = open_run(path)
     info = run_info(run)
-    result, _, _ = analyze_run(run)
+    result, _, _ = analyze_run(run, disturbances=sent_disturbances(run))
     return {
         "sample_run.info.json": json.dumps(info, indent=2) + "\n",
         "sample_run.info.txt": format_info(info) + "\n",

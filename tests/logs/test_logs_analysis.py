@@ -155,12 +155,13 @@ def test_prediction_of_the_sample_run_is_the_design_prediction() -> None:
     from autopilot.scenario import parse_scenario_toml
     from autopilot.summary import disturbance_model
     from design.prediction import simulate_sampled_loop
+    from autopilot.run_log import sent_disturbances
     from logs.prediction import predicted_response
     from logs.reader import open_run
 
     run = open_run(Path(__file__).resolve().parents[2] / "tests" / "data" / "sample_run.mcap")
     setpoint = run.arrays("/setpoint")
-    predicted, note = predicted_response(run, setpoint)
+    predicted, note = predicted_response(run, setpoint, disturbances=sent_disturbances(run))
     assert predicted is not None and "design.prediction" in note and "disturbances" in note
     assert len(predicted) == len(setpoint["tick"])
     controller = parse_controller_document(run.attachments["controller.json"].data.decode(), source="test")

@@ -17,7 +17,7 @@ from pathlib import Path
 import pytest
 
 from logs.reader import open_run
-from logs.replay import replay_run
+from autopilot.replay import replay_run
 
 ROOT = Path(__file__).resolve().parents[2]
 SCENARIO = ROOT / "tests" / "data" / "sample_scenario.toml"

@@ -1,6 +1,9 @@
 """Re-execute a run: the logged raw telemetry, at the logged tick times, through the loop's own code.
 
-``replay_run(run)`` builds ``autopilot.bridge.Bridge`` from the run's
+It lives with the Bridge it drives: ``logs/`` reads the run log, this module
+rebuilds the loop from the log's attachments and runs it again.
+
+``replay_run(run)`` builds :class:`autopilot.bridge.Bridge` from the run's
 ``controller.json`` (or another controller file's text), ``scenario.toml``
 and ``config.toml`` attachments, then, per the replay rule of
 docs/CONTRACTS.md, for each logged tick (``/command``: ``tick``,
@@ -25,12 +28,14 @@ recorder, e.g. a new ``McapRecorder`` on the original's run clock.
 
 from __future__ import annotations
 
+import json
 import time
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
+from autopilot.bridge import Bridge
 from autopilot.recording import Recorder
 from logs.channels import (
     ATTACHMENT_CONFIG,
@@ -111,8 +116,37 @@ def replay_run(run: Run, *, controller_text: str | None = None, recorder: Record
     loop's ``ConfigError`` when the controller does not fit the run's config
     (e.g. another rate).
     """
-    from autopilot.bridge import Bridge
+    offset_ns = _check_replayable(run)
+    texts = {name: run.attachments[name].data.decode("utf-8") for name in REQUIRED_ATTACHMENTS}
+    logged_text = texts[ATTACHMENT_CONTROLLER]
+    bridge = Bridge.from_texts(
+        controller_text if controller_text is not None else logged_text,
+        texts[ATTACHMENT_SCENARIO],
+        texts[ATTACHMENT_CONFIG],
+        source=str(run.path),
+    )
+    logged = _Logged.read(run, offset_ns)
+    replayed = _Replayed(len(logged.tick))
+    _run_ticks(bridge, logged, replayed, recorder)
+    command = logged.command
+    diffs = tuple(
+        _difference(name, values, np.asarray(command[name], dtype=float), logged.tick)
+        for name, values in (("elevator_rad", replayed.elevator), ("throttle_norm", replayed.throttle))
+    )
+    return ReplayResult(
+        ticks=len(logged.tick),
+        packets_fed=replayed.fed,
+        controller_sha256=str(bridge.controller.sha256),
+        logged_controller_sha256=_sha(logged_text),
+        commands=diffs,
+        engaged_ticks_different=int(np.sum(replayed.engaged != np.asarray(command["engaged"], dtype=bool))),
+        packet_ticks_compared=replayed.packet_compared,
+        packet_ticks_different=int(replayed.packet_different),
+    )
 
+
+def _check_replayable(run: Run) -> int:
+    """``LogFormatError`` unless ``run`` has what replay needs; its log time minus the bridge's monotonic time."""
     missing = [name for name in REQUIRED_ATTACHMENTS if name not in run.attachments]
     if missing:
         raise LogFormatError(
@@ -123,37 +157,59 @@ def replay_run(run: Run, *, controller_text: str | None = None, recorder: Record
     clock = run.run_clock
     if clock is None:
         raise LogFormatError(f"run log {run.path} has no run clock (run_clock_wall_ns/run_clock_mono_ns in its 'run' metadata)")
-    offset_ns = clock[0] - clock[1]
-    texts = {name: run.attachments[name].data.decode("utf-8") for name in REQUIRED_ATTACHMENTS}
-    logged_text = texts[ATTACHMENT_CONTROLLER]
-    bridge = Bridge.from_texts(
-        controller_text if controller_text is not None else logged_text,
-        texts[ATTACHMENT_SCENARIO],
-        texts[ATTACHMENT_CONFIG],
-        source=str(run.path),
-    )
-    logged_bridge_sha = _sha(logged_text)
+    return clock[0] - clock[1]
 
-    arrays = run.arrays_many(
-        [COMMAND.topic, MAVLINK_IN.topic, MAVLINK_OUT.topic],
-        fields={COMMAND.topic: ("tick", "tick_mono_ns", "flight_time_s", "engaged", "elevator_rad", "throttle_norm")},
-    )
-    command = arrays[COMMAND.topic]
-    in_mono = arrays[MAVLINK_IN.topic]["log_time_ns"] - offset_ns
-    in_data = arrays[MAVLINK_IN.topic]["data"]
-    out_groups = _out_groups(arrays[MAVLINK_OUT.topic], offset_ns, int(command["tick_mono_ns"][0]) if len(command["tick"]) else 0)
 
-    n = len(command["tick"])
-    elevator = np.empty(n)
-    throttle = np.empty(n)
-    engaged = np.empty(n, dtype=bool)
-    packet_compared = packet_different = 0
-    fed = 0
+@dataclass(frozen=True)
+class _Logged:
+    """What the run logged, on the bridge's monotonic clock: its ticks, the frames it read, the frames it sent."""
+
+    command: dict[str, np.ndarray]
+    tick: np.ndarray
+    tick_mono: list[int]
+    flight_time: list[float]
+    in_mono: np.ndarray
+    in_data: np.ndarray
+    out_groups: list[tuple[int, list[bytes]]]
+
+    @classmethod
+    def read(cls, run: Run, offset_ns: int) -> _Logged:
+        arrays = run.arrays_many(
+            [COMMAND.topic, MAVLINK_IN.topic, MAVLINK_OUT.topic],
+            fields={COMMAND.topic: ("tick", "tick_mono_ns", "flight_time_s", "engaged", "elevator_rad", "throttle_norm")},
+        )
+        command = arrays[COMMAND.topic]
+        first_tick_ns = int(command["tick_mono_ns"][0]) if len(command["tick"]) else 0
+        return cls(
+            command=command,
+            tick=command["tick"],
+            tick_mono=command["tick_mono_ns"].tolist(),
+            flight_time=command["flight_time_s"].tolist(),
+            in_mono=arrays[MAVLINK_IN.topic]["log_time_ns"] - offset_ns,
+            in_data=arrays[MAVLINK_IN.topic]["data"],
+            out_groups=_out_groups(arrays[MAVLINK_OUT.topic], offset_ns, first_tick_ns),
+        )
+
+
+class _Replayed:
+    """What the replayed loop did, tick by tick, and how many logged frames it was fed."""
+
+    def __init__(self, n: int) -> None:
+        self.elevator = np.empty(n)
+        self.throttle = np.empty(n)
+        self.engaged = np.empty(n, dtype=bool)
+        self.fed = 0
+        self.packet_compared = 0
+        self.packet_different = 0
+
+
+def _run_ticks(bridge: Bridge, logged: _Logged, replayed: _Replayed, recorder: Recorder | None) -> None:
+    """Feed each tick the frames that had arrived by its snapshot, tick, compare its packets, record."""
     queue_limit = _queue_limit(recorder)
-    tick_mono = command["tick_mono_ns"].tolist()
-    flight_time = command["flight_time_s"].tolist()
-    for k in range(n):
-        tick_ns = int(tick_mono[k])
+    in_mono, in_data = logged.in_mono, logged.in_data
+    fed = 0
+    for k in range(len(logged.tick)):
+        tick_ns = int(logged.tick_mono[k])
         while fed < len(in_mono) and in_mono[fed] <= tick_ns:
             data = in_data[fed]
             arrival = int(in_mono[fed])
@@ -161,13 +217,14 @@ def replay_run(run: Run, *, controller_text: str | None = None, recorder: Record
                 recorder.record_raw(MAVLINK_IN.topic, arrival, data)
             bridge.on_packet(data, arrival)
             fed += 1
-        out = bridge.tick(tick_ns, float(flight_time[k]))
-        elevator[k], throttle[k] = out.command
-        engaged[k] = out.engaged
-        if k < len(out_groups):
-            stamp, packets = out_groups[k]
-            packet_compared += 1
-            packet_different += list(out.packets) != packets
+        replayed.fed = fed
+        out = bridge.tick(tick_ns, float(logged.flight_time[k]))
+        replayed.elevator[k], replayed.throttle[k] = out.command
+        replayed.engaged[k] = out.engaged
+        if k < len(logged.out_groups):
+            stamp, packets = logged.out_groups[k]
+            replayed.packet_compared += 1
+            replayed.packet_different += list(out.packets) != packets
         else:
             stamp = tick_ns
         if recorder is not None:
@@ -177,25 +234,8 @@ def replay_run(run: Run, *, controller_text: str | None = None, recorder: Record
                 recorder.record(topic, mono_ns, payload)
             _wait_for(recorder, queue_limit)
 
-    diffs = tuple(
-        _difference(name, replayed, np.asarray(command[name], dtype=float), command["tick"])
-        for name, replayed in (("elevator_rad", elevator), ("throttle_norm", throttle))
-    )
-    return ReplayResult(
-        ticks=n,
-        packets_fed=fed,
-        controller_sha256=str(bridge.controller.sha256),
-        logged_controller_sha256=logged_bridge_sha,
-        commands=diffs,
-        engaged_ticks_different=int(np.sum(engaged != np.asarray(command["engaged"], dtype=bool))),
-        packet_ticks_compared=packet_compared,
-        packet_ticks_different=int(packet_different),
-    )
-
 
 def _sha(controller_text: str) -> str | None:
-    import json
-
     try:
         document = json.loads(controller_text)
     except ValueError:
