@@ -26,54 +26,55 @@ from typing import BinaryIO
 
 import zstandard
 
-MAGIC = b"\x89MCAP0\r\n"
-
-OP_HEADER = 0x01
-OP_FOOTER = 0x02
-OP_SCHEMA = 0x03
-OP_CHANNEL = 0x04
-OP_MESSAGE = 0x05
-OP_CHUNK = 0x06
-OP_MESSAGE_INDEX = 0x07
-OP_CHUNK_INDEX = 0x08
-OP_ATTACHMENT = 0x09
-OP_ATTACHMENT_INDEX = 0x0A
-OP_STATISTICS = 0x0B
-OP_METADATA = 0x0C
-OP_METADATA_INDEX = 0x0D
-OP_SUMMARY_OFFSET = 0x0E
-OP_DATA_END = 0x0F
+from logs.mcap_format import (
+    MAGIC,
+    OP_ATTACHMENT,
+    OP_ATTACHMENT_INDEX,
+    OP_CHANNEL,
+    OP_CHUNK,
+    OP_CHUNK_INDEX,
+    OP_DATA_END,
+    OP_FOOTER,
+    OP_HEADER,
+    OP_MESSAGE,
+    OP_MESSAGE_INDEX,
+    OP_METADATA,
+    OP_METADATA_INDEX,
+    OP_SCHEMA,
+    OP_STATISTICS,
+    OP_SUMMARY_OFFSET,
+    RECORD_HEAD,
+    U16,
+    U32,
+    U64,
+)
 
 #: zstd level of the chunks (the mcap library's default, 3).
 ZSTD_LEVEL = 3
 
-_RECORD_HEAD = struct.Struct("<BQ")
 #: opcode, record length, channel id, sequence, log time, publish time.
 _MESSAGE_HEAD = struct.Struct("<BQHIQQ")
-_MESSAGE_FIXED = _MESSAGE_HEAD.size - _RECORD_HEAD.size
-_U16 = struct.Struct("<H")
-_U32 = struct.Struct("<I")
-_U64 = struct.Struct("<Q")
+_MESSAGE_FIXED = _MESSAGE_HEAD.size - RECORD_HEAD.size
 _ID_U64 = struct.Struct("<HQ")
 
 
 def _record(opcode: int, content: bytes) -> bytes:
-    return _RECORD_HEAD.pack(opcode, len(content)) + content
+    return RECORD_HEAD.pack(opcode, len(content)) + content
 
 
 def _string(value: str) -> bytes:
     data = value.encode("utf-8")
-    return _U32.pack(len(data)) + data
+    return U32.pack(len(data)) + data
 
 
 def _string_map(values: dict[str, str]) -> bytes:
     body = b"".join(_string(k) + _string(v) for k, v in values.items())
-    return _U32.pack(len(body)) + body
+    return U32.pack(len(body)) + body
 
 
 def _id_map(values: dict[int, int]) -> bytes:
     body = b"".join(_ID_U64.pack(k, v) for k, v in values.items())
-    return _U32.pack(len(body)) + body
+    return U32.pack(len(body)) + body
 
 
 class McapWriter:
@@ -124,7 +125,7 @@ class McapWriter:
     def register_schema(self, *, name: str, encoding: str, data: bytes) -> int:
         """Write a ``Schema`` record; its id (from 1)."""
         schema_id = len(self._schemas) + 1
-        record = _record(OP_SCHEMA, _U16.pack(schema_id) + _string(name) + _string(encoding) + _U32.pack(len(data)) + data)
+        record = _record(OP_SCHEMA, U16.pack(schema_id) + _string(name) + _string(encoding) + U32.pack(len(data)) + data)
         self._schemas.append(record)
         self._write(record)
         return schema_id
@@ -135,7 +136,7 @@ class McapWriter:
         """Write a ``Channel`` record; its id (from 1)."""
         channel_id = len(self._channels) + 1
         content = (
-            _U16.pack(channel_id) + _U16.pack(schema_id) + _string(topic) + _string(message_encoding)
+            U16.pack(channel_id) + U16.pack(schema_id) + _string(topic) + _string(message_encoding)
             + _string_map(metadata or {})
         )
         record = _record(OP_CHANNEL, content)
@@ -149,21 +150,21 @@ class McapWriter:
         record = _record(OP_METADATA, _string(name) + _string_map(values))
         offset = self._offset
         self._write(record)
-        self._metadata_indexes.append(_record(OP_METADATA_INDEX, _U64.pack(offset) + _U64.pack(len(record)) + _string(name)))
+        self._metadata_indexes.append(_record(OP_METADATA_INDEX, U64.pack(offset) + U64.pack(len(record)) + _string(name)))
         self._metadata_count += 1
 
     def add_attachment(self, *, name: str, media_type: str, data: bytes, log_time: int, create_time: int) -> None:
         """Write an ``Attachment`` record (with its CRC) and index it."""
-        head = _U64.pack(log_time) + _U64.pack(create_time) + _string(name) + _string(media_type) + _U64.pack(len(data))
+        head = U64.pack(log_time) + U64.pack(create_time) + _string(name) + _string(media_type) + U64.pack(len(data))
         crc = zlib.crc32(data, zlib.crc32(head))
-        record = _record(OP_ATTACHMENT, head + data + _U32.pack(crc))
+        record = _record(OP_ATTACHMENT, head + data + U32.pack(crc))
         offset = self._offset
         self._write(record)
         self._attachment_indexes.append(
             _record(
                 OP_ATTACHMENT_INDEX,
-                _U64.pack(offset) + _U64.pack(len(record)) + _U64.pack(log_time) + _U64.pack(create_time)
-                + _U64.pack(len(data)) + _string(name) + _string(media_type),
+                U64.pack(offset) + U64.pack(len(record)) + U64.pack(log_time) + U64.pack(create_time)
+                + U64.pack(len(data)) + _string(name) + _string(media_type),
             )
         )
         self._attachment_count += 1
@@ -204,24 +205,24 @@ class McapWriter:
             return
         raw = b"".join(self._parts)
         compressed = self._compressor.compress(raw)
-        head = _U64.pack(self._chunk_start) + _U64.pack(self._chunk_end) + _U64.pack(len(raw)) + _U32.pack(zlib.crc32(raw))
-        head += _string("zstd") + _U64.pack(len(compressed))
+        head = U64.pack(self._chunk_start) + U64.pack(self._chunk_end) + U64.pack(len(raw)) + U32.pack(zlib.crc32(raw))
+        head += _string("zstd") + U64.pack(len(compressed))
         chunk_offset = self._offset
-        self._write(_RECORD_HEAD.pack(OP_CHUNK, len(head) + len(compressed)) + head)
+        self._write(RECORD_HEAD.pack(OP_CHUNK, len(head) + len(compressed)) + head)
         self._write(compressed)
         chunk_length = self._offset - chunk_offset
         index_offsets: dict[int, int] = {}
         for channel_id, flat in self._indexes.items():
             index_offsets[channel_id] = self._offset
             pairs = struct.pack(f"<{len(flat)}Q", *flat)
-            self._write(_record(OP_MESSAGE_INDEX, _U16.pack(channel_id) + _U32.pack(len(pairs)) + pairs))
+            self._write(_record(OP_MESSAGE_INDEX, U16.pack(channel_id) + U32.pack(len(pairs)) + pairs))
         index_length = self._offset - chunk_offset - chunk_length
         self._chunk_indexes.append(
             _record(
                 OP_CHUNK_INDEX,
-                _U64.pack(self._chunk_start) + _U64.pack(self._chunk_end) + _U64.pack(chunk_offset)
-                + _U64.pack(chunk_length) + _id_map(index_offsets) + _U64.pack(index_length) + _string("zstd")
-                + _U64.pack(len(compressed)) + _U64.pack(len(raw)),
+                U64.pack(self._chunk_start) + U64.pack(self._chunk_end) + U64.pack(chunk_offset)
+                + U64.pack(chunk_length) + _id_map(index_offsets) + U64.pack(index_length) + _string("zstd")
+                + U64.pack(len(compressed)) + U64.pack(len(raw)),
             )
         )
         if self._message_count == 0:
@@ -242,13 +243,13 @@ class McapWriter:
     def finish(self) -> None:
         """Close the chunk in progress, write ``Data End``, the summary, the footer and the closing magic."""
         self.close_chunk()
-        self._write(_record(OP_DATA_END, _U32.pack(0)))
+        self._write(_record(OP_DATA_END, U32.pack(0)))
         summary_start = self._offset
         statistics = _record(
             OP_STATISTICS,
-            _U64.pack(self._message_count) + _U16.pack(len(self._schemas)) + _U32.pack(len(self._channels))
-            + _U32.pack(self._attachment_count) + _U32.pack(self._metadata_count) + _U32.pack(self._chunk_count)
-            + _U64.pack(self._start_time) + _U64.pack(self._end_time) + _id_map(self._channel_counts),
+            U64.pack(self._message_count) + U16.pack(len(self._schemas)) + U32.pack(len(self._channels))
+            + U32.pack(self._attachment_count) + U32.pack(self._metadata_count) + U32.pack(self._chunk_count)
+            + U64.pack(self._start_time) + U64.pack(self._end_time) + _id_map(self._channel_counts),
         )
         groups = (
             (OP_SCHEMA, self._schemas),
@@ -272,6 +273,6 @@ class McapWriter:
         footer_head = struct.pack("<BQQQ", OP_FOOTER, 20, summary_start, summary_offset_start)
         crc = zlib.crc32(footer_head, zlib.crc32(summary))
         self._write(bytes(summary))
-        self._write(footer_head + _U32.pack(crc))
+        self._write(footer_head + U32.pack(crc))
         self._write(MAGIC)
         self._stream.flush()

@@ -38,53 +38,36 @@ array of ``bytes``).
 Speed (an hour at 100 Hz is 4 M messages): the scan memory-maps the file, so
 it touches only record heads and message indexes. :meth:`Run.arrays_many`
 decodes only the wanted fields of the wanted channels, in batches of a few
-MiB of JSON per msgspec call; for runs of at least ``PARALLEL_MIN_MESSAGES``
+MiB of JSON per msgspec call; for runs of at least ``logs.workers.PARALLEL_MIN_MESSAGES``
 wanted messages it splits the chunks into contiguous shares decoded by
 forked worker processes (Linux, and only while this process runs no other
 Python thread), whose columns come back through pipes and are joined in
 chunk order: the arrays, and any error, are those of a single pass.
+
+Where each part lives: ``logs/mcap_scan.py`` the first pass over the
+records, ``logs/chunks.py`` a chunk's records, ``logs/columns.py`` the array
+types, ``logs/workers.py`` the forked workers; this module the run as a
+whole (:func:`open_run`, :class:`Run`).
 """
 
 from __future__ import annotations
 
-import contextlib
 import heapq
-import io
 import json
-import mmap
-import operator
 import os
-import pickle
-import signal
-import struct
-import sys
-import threading
-import zlib
-from collections.abc import Callable, Iterable, Iterator, Mapping
-from dataclasses import dataclass, field
+from collections.abc import Iterable, Iterator, Mapping
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import Any
 
 import numpy as np
 
 from logs.channels import BY_TOPIC, METADATA_RUN, METADATA_RUN_END, RECORDER
+from logs.chunks import ChunkReader, index_chunk, message_slices
+from logs.columns import TopicColumns, decode_objects
 from logs.errors import LogFormatError
-
-MCAP_MAGIC = b"\x89MCAP0\r\n"
-_RECORD_HEAD = struct.Struct("<BQ")  # opcode, body length
-_CHUNK_HEAD = struct.Struct("<QQQI")  # message_start_time, message_end_time, uncompressed_size, uncompressed_crc
-_U32 = struct.Struct("<I")
-_U64 = struct.Struct("<Q")
-_MESSAGE_HEAD = struct.Struct("<HIQQ")  # channel_id, sequence, log_time, publish_time
-_INDEX_HEAD = struct.Struct("<HI")  # channel_id, byte length of the (log_time, offset) entries
-_INDEX_ENTRY = np.dtype([("log_time", "<u8"), ("offset", "<u8")])
-
-_OP_HEADER, _OP_FOOTER, _OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE = 0x01, 0x02, 0x03, 0x04, 0x05
-_OP_CHUNK, _OP_MESSAGE_INDEX, _OP_ATTACHMENT, _OP_STATISTICS = 0x06, 0x07, 0x09, 0x0B
-_OP_METADATA, _OP_DATA_END = 0x0C, 0x0F
-
-#: Keys added to every ``arrays()`` result beside the schema's fields.
-TIME_KEYS = ("log_time_ns", "time_s")
+from logs.mcap_scan import Attachment, Chunk, Scan, recovery_note, scan_file
+from logs.workers import default_workers, in_forked_workers, split_evenly
 
 
 @dataclass(frozen=True)
@@ -110,48 +93,12 @@ class ChannelInfo:
 
 
 @dataclass(frozen=True)
-class Attachment:
-    name: str
-    media_type: str
-    log_time_ns: int
-    data: bytes
-
-
-@dataclass(frozen=True)
 class Message:
     """One message in time order: ``payload`` is a dict (JSON channel) or ``bytes`` (raw)."""
 
     topic: str
     log_time_ns: int
     payload: Any
-
-
-@dataclass
-class _Chunk:
-    offset: int  # file offset of the chunk record
-    body_offset: int  # file offset of the compressed records
-    body_size: int
-    compression: str
-    uncompressed_size: int
-    uncompressed_crc: int
-    start_ns: int
-    end_ns: int
-    index: dict[int, np.ndarray] | None = None  # channel id -> (log_time, offset) entries
-
-
-@dataclass
-class _Scan:
-    profile: str = ""
-    library: str = ""
-    schemas: dict[int, tuple[str, str, bytes]] = field(default_factory=dict)
-    channels: dict[int, tuple[str, str, int]] = field(default_factory=dict)
-    chunks: list[_Chunk] = field(default_factory=list)
-    metadata: dict[str, dict[str, str]] = field(default_factory=dict)
-    attachments: dict[str, Attachment] = field(default_factory=dict)
-    data_end: bool = False
-    footer: bool = False
-    statistics_message_count: int | None = None
-    cut_at: int | None = None
 
 
 def open_run(path: str | os.PathLike[str], *, validate_crcs: bool = True) -> Run:
@@ -162,14 +109,7 @@ def open_run(path: str | os.PathLike[str], *, validate_crcs: bool = True) -> Run
     """
     path = Path(path)
     try:
-        with open(path, "rb") as f:
-            size = os.fstat(f.fileno()).st_size
-            data = _map(f, size)
-            try:
-                scan = _scan(data, path)
-            finally:
-                if isinstance(data, mmap.mmap):
-                    data.close()
+        size, scan = scan_file(path)
     except OSError as exc:
         raise LogFormatError(f"cannot read run log {path}: {exc}") from exc
     return Run(path, size, scan, validate_crcs=validate_crcs)
@@ -178,7 +118,7 @@ def open_run(path: str | os.PathLike[str], *, validate_crcs: bool = True) -> Run
 class Run:
     """A run log opened by :func:`open_run`. Data is read lazily from the file."""
 
-    def __init__(self, path: Path, size: int, scan: _Scan, *, validate_crcs: bool) -> None:
+    def __init__(self, path: Path, size: int, scan: Scan, *, validate_crcs: bool) -> None:
         self.path = path
         self.size_bytes = size
         self._scan = scan
@@ -187,7 +127,7 @@ class Run:
         self._complete_indexes()
         self.finished: bool = scan.footer
         self.recovered: bool = not scan.footer
-        self.recovery_note: str = _recovery_note(scan, size) if self.recovered else ""
+        self.recovery_note: str = recovery_note(scan, size) if self.recovered else ""
         self.metadata: dict[str, dict[str, str]] = scan.metadata
         self.attachments: dict[str, Attachment] = scan.attachments
         self.channels: list[ChannelInfo] = self._channel_infos()
@@ -288,7 +228,7 @@ class Run:
         """Decompress every chunk and check its CRC; return how many. ``LogFormatError`` on damage.
 
         ``workers`` as for :meth:`arrays_many` (by default several for runs of
-        at least ``PARALLEL_MIN_MESSAGES`` messages); the first damaged chunk
+        at least ``logs.workers.PARALLEL_MIN_MESSAGES`` messages); the first damaged chunk
         in file order is the one reported either way.
         """
         chunks = self._scan.chunks
@@ -299,8 +239,8 @@ class Run:
                     reader.data(chunk)
             return hi - lo
 
-        ranges = _split_evenly(len(chunks), workers if workers is not None else _default_workers(self.message_count))
-        return sum(_in_forked_workers(check, ranges))
+        ranges = split_evenly(len(chunks), workers if workers is not None else default_workers(self.message_count))
+        return sum(in_forked_workers(check, ranges))
 
     # ----------------------------------------------------------------- data
     def raw_messages(self, topic: str) -> tuple[np.ndarray, list[bytes]]:
@@ -344,33 +284,33 @@ class Run:
 
         ``workers``: how many processes decode the chunks, each a contiguous
         share (default: one per CPU this process may use, at most
-        ``MAX_WORKERS``, for runs of at least ``PARALLEL_MIN_MESSAGES``
-        wanted messages; 1 otherwise). See :func:`_in_forked_workers`: the
+        ``logs.workers.MAX_WORKERS``, for runs of at least ``logs.workers.PARALLEL_MIN_MESSAGES``
+        wanted messages; 1 otherwise). See :func:`logs.workers.in_forked_workers`: the
         result is the same for any number.
         """
         topics = list(topics)
         wall_ns0 = self.run_clock[0] if self.run_clock else (self.start_ns or 0)
-        builders: dict[int, _TopicColumns] = {}
+        builders: dict[int, TopicColumns] = {}
         for topic in topics:
             info = self.channel(topic)
             wanted = None if fields is None or topic not in fields else list(fields[topic])
-            builders[info.id] = _TopicColumns(info, wanted, path=self.path, first=self._first_data(info))
+            builders[info.id] = TopicColumns(info, wanted, path=self.path, first=self._first_data(info))
         chunks = [c for c in self._scan.chunks if any(cid in builders and len(e) for cid, e in (c.index or {}).items())]
         messages = sum(len(e) for c in chunks for cid, e in c.index.items() if cid in builders)
-        ranges = _split_evenly(len(chunks), workers if workers is not None else _default_workers(messages))
-        parts = _in_forked_workers(lambda lo, hi: self._fill(builders, chunks[lo:hi]), ranges)
+        ranges = split_evenly(len(chunks), workers if workers is not None else default_workers(messages))
+        parts = in_forked_workers(lambda lo, hi: self._fill(builders, chunks[lo:hi]), ranges)
         for part in parts:
             for cid, state in part.items():
                 builders[cid].merge(state)
         return {topic: builders[self.channel(topic).id].finish(wall_ns0) for topic in topics}
 
-    def _fill(self, builders: dict[int, _TopicColumns], chunks: list[_Chunk]) -> dict[int, tuple[list, dict]]:
-        """Decode ``chunks`` into ``builders``; return and clear what they gathered (``_TopicColumns.take``)."""
+    def _fill(self, builders: dict[int, TopicColumns], chunks: list[Chunk]) -> dict[int, tuple[list, dict]]:
+        """Decode ``chunks`` into ``builders``; return and clear what they gathered (``TopicColumns.take``)."""
         with self._chunks() as reader:
             for chunk in chunks:
                 buf = reader.data(chunk)
                 present = [(cid, e) for cid, e in chunk.index.items() if cid in builders and len(e)]
-                datas = _slices(buf, np.concatenate([e["offset"] for _, e in present]))  # one call for every channel
+                datas = message_slices(buf, np.concatenate([e["offset"] for _, e in present]))  # one call for every channel
                 start = 0
                 for cid, entries in present:
                     builders[cid].add(entries["log_time"], datas[start : start + len(entries)])
@@ -397,7 +337,7 @@ class Run:
                         info = wanted.get(channel_id)
                         if info is None:
                             continue
-                        payloads: list[Any] = _slices(buf, entries["offset"])
+                        payloads: list[Any] = message_slices(buf, entries["offset"])
                         if decode and info.schema is not None:
                             payloads = self._decode(info.topic, payloads)
                         for t, offset, payload in zip(entries["log_time"].tolist(), entries["offset"].tolist(), payloads):
@@ -410,7 +350,7 @@ class Run:
 
     # ------------------------------------------------------------- internals
     def _decode(self, topic: str, datas: list[bytes]) -> list[dict[str, Any]]:
-        return _decode_objects(datas, topic=topic, path=self.path)
+        return decode_objects(datas, topic=topic, path=self.path)
 
     def _extract(self, topics: list[str]) -> dict[str, tuple[np.ndarray, list[bytes]]]:
         ids = {self.channel(t).id: t for t in topics}
@@ -425,7 +365,7 @@ class Run:
                 for cid in present:
                     entries = chunk.index[cid]
                     times[ids[cid]].append(entries["log_time"])
-                    datas[ids[cid]].extend(_slices(buf, entries["offset"]))
+                    datas[ids[cid]].extend(message_slices(buf, entries["offset"]))
         out = {}
         for topic in topics:
             t = np.concatenate(times[topic]) if times[topic] else np.zeros(0, dtype="<u8")
@@ -437,7 +377,7 @@ class Run:
             out[topic] = (t.astype(np.int64), d)
         return out
 
-    def _chunk_data(self, chunk: _Chunk) -> bytes:
+    def _chunk_data(self, chunk: Chunk) -> bytes:
         if self._cache is not None and self._cache[0] == chunk.offset:
             return self._cache[1]
         with self._chunks() as chunks:
@@ -445,8 +385,8 @@ class Run:
         self._cache = (chunk.offset, data)
         return data
 
-    def _chunks(self) -> _ChunkReader:
-        return _ChunkReader(self.path, validate_crc=self._validate_crcs)
+    def _chunks(self) -> ChunkReader:
+        return ChunkReader(self.path, validate_crc=self._validate_crcs)
 
     def _complete_indexes(self) -> None:
         """Index chunks that have no message index, and learn channels defined inside chunks."""
@@ -458,7 +398,7 @@ class Run:
             if not unknown:
                 continue
             buf = self._chunk_data(chunk)
-            index = _index_chunk(self.path, chunk, buf, scan)
+            index = index_chunk(self.path, chunk, buf, scan)
             if chunk.index is None:
                 chunk.index = index
 
@@ -491,579 +431,3 @@ class Run:
                 schema = known.schema if known is not None else {"properties": {}}
             infos.append(ChannelInfo(cid, topic, encoding, schema_name, schema, counts.get(cid, 0), first.get(cid), last.get(cid)))
         return infos
-
-
-# --------------------------------------------------------------------- scan
-def _map(f: io.BufferedReader, size: int) -> bytes | mmap.mmap:
-    """The file's bytes, memory-mapped (the scan then touches only record heads and indexes), else read."""
-    if size >= len(MCAP_MAGIC):
-        try:
-            return mmap.mmap(f.fileno(), size, access=mmap.ACCESS_READ)
-        except (OSError, ValueError):  # a file that cannot be mapped (some network or special file systems)
-            pass
-    return f.read()
-
-
-def _scan(data: bytes | mmap.mmap, path: Path) -> _Scan:
-    """Walk the top-level records of the file's bytes ``data`` (a memory map: chunk bodies are not touched)."""
-    from mcap.data_stream import ReadDataStream
-    from mcap.records import Attachment as McapAttachment
-    from mcap.records import Channel as McapChannel
-    from mcap.records import Header, Metadata, Schema, Statistics
-
-    size = len(data)
-    magic = data[: len(MCAP_MAGIC)]
-    if magic != MCAP_MAGIC:
-        raise LogFormatError(f"{path} is not an MCAP file (it starts with {magic[:8]!r}, expected {MCAP_MAGIC!r})")
-    scan = _Scan()
-    unpack_head = _RECORD_HEAD.unpack_from
-    offset = len(MCAP_MAGIC)
-    while True:
-        if offset + _RECORD_HEAD.size > size:
-            scan.cut_at = offset
-            break
-        opcode, length = unpack_head(data, offset)
-        body_offset = offset + _RECORD_HEAD.size
-        if body_offset + length > size:
-            scan.cut_at = offset
-            break
-        try:
-            if opcode == _OP_CHUNK:
-                scan.chunks.append(_read_chunk_head(data, offset, body_offset, length))
-            elif opcode == _OP_MESSAGE_INDEX:
-                channel_id, nbytes = _INDEX_HEAD.unpack_from(data, body_offset)
-                count = nbytes // _INDEX_ENTRY.itemsize
-                if length < _INDEX_HEAD.size or _INDEX_HEAD.size + count * _INDEX_ENTRY.itemsize > length:
-                    raise ValueError(f"message index of {nbytes} bytes overruns its record of {length} bytes")
-                first = body_offset + _INDEX_HEAD.size
-                entries = np.frombuffer(data[first : first + count * _INDEX_ENTRY.itemsize], dtype=_INDEX_ENTRY)
-                if scan.chunks:
-                    chunk = scan.chunks[-1]
-                    if chunk.index is None:
-                        chunk.index = {}
-                    chunk.index[channel_id] = entries
-            elif opcode in (_OP_SCHEMA, _OP_CHANNEL, _OP_HEADER, _OP_METADATA, _OP_ATTACHMENT, _OP_STATISTICS):
-                body = data[body_offset : body_offset + length]
-                stream = ReadDataStream(io.BytesIO(body))
-                if opcode == _OP_SCHEMA:
-                    s = Schema.read(stream)
-                    scan.schemas[s.id] = (s.name, s.encoding, s.data)
-                elif opcode == _OP_CHANNEL:
-                    c = McapChannel.read(stream)
-                    scan.channels[c.id] = (c.topic, c.message_encoding, c.schema_id)
-                elif opcode == _OP_HEADER:
-                    h = Header.read(stream)
-                    scan.profile, scan.library = h.profile, h.library
-                elif opcode == _OP_METADATA:
-                    m = Metadata.read(stream)
-                    scan.metadata[m.name] = dict(m.metadata)
-                elif opcode == _OP_ATTACHMENT:
-                    a = McapAttachment.read(stream)
-                    (crc,) = _U32.unpack_from(body, len(body) - 4)
-                    if crc != 0 and crc != zlib.crc32(memoryview(body)[:-4]):
-                        raise LogFormatError(f"attachment {a.name!r} in {path} at byte {offset} fails its CRC check")
-                    scan.attachments[a.name] = Attachment(a.name, a.media_type, a.log_time, a.data)
-                else:
-                    scan.statistics_message_count = Statistics.read(stream).message_count
-            elif opcode == _OP_MESSAGE:
-                raise LogFormatError(f"{path} has a message outside a chunk at byte {offset}; run logs are chunked")
-            elif opcode == _OP_DATA_END:
-                scan.data_end = True
-            elif opcode == _OP_FOOTER:
-                end = body_offset + length
-                if data[end : end + len(MCAP_MAGIC)] == MCAP_MAGIC:
-                    scan.footer = True
-                else:
-                    scan.cut_at = end
-                break
-        except LogFormatError:
-            raise
-        except Exception as exc:  # noqa: BLE001 - any parse failure of a damaged record
-            raise LogFormatError(f"{path} has a damaged record (opcode 0x{opcode:02x}) at byte {offset}: {exc}") from exc
-        offset = body_offset + length
-    if scan.cut_at is not None and _ends_with_footer(data):
-        raise LogFormatError(
-            f"{path} is corrupt: the record at byte {scan.cut_at} runs past the end of the file, "
-            f"yet the file ends with a footer (it was finished)"
-        )
-    if not scan.chunks and not scan.footer:
-        raise LogFormatError(
-            f"{path} is truncated: it ends at byte {size} before its first complete chunk of messages"
-        )
-    return scan
-
-
-def _ends_with_footer(data: bytes | mmap.mmap) -> bool:
-    """Whether the file ends with a footer record and the magic: it was finished."""
-    tail = _RECORD_HEAD.size + 20 + len(MCAP_MAGIC)  # footer: opcode, length, 8 + 8 + 4 bytes
-    size = len(data)
-    if size < len(MCAP_MAGIC) + tail:
-        return False
-    opcode, length = _RECORD_HEAD.unpack_from(data, size - tail)
-    return opcode == _OP_FOOTER and length == 20 and data[size - len(MCAP_MAGIC) :] == MCAP_MAGIC
-
-
-def _read_chunk_head(data: bytes | mmap.mmap, offset: int, body_offset: int, length: int) -> _Chunk:
-    start_ns, end_ns, uncompressed_size, crc = _CHUNK_HEAD.unpack_from(data, body_offset)
-    (name_len,) = _U32.unpack_from(data, body_offset + _CHUNK_HEAD.size)
-    if name_len > 64:
-        raise ValueError(f"chunk compression name of {name_len} bytes")
-    name_offset = body_offset + _CHUNK_HEAD.size + 4
-    compression = bytes(data[name_offset : name_offset + name_len]).decode()
-    (records_len,) = _U64.unpack_from(data, name_offset + name_len)
-    records_offset = name_offset + name_len + 8
-    if records_offset + records_len > body_offset + length:
-        raise ValueError(f"chunk records of {records_len} bytes overrun the chunk of {length} bytes")
-    return _Chunk(offset, records_offset, records_len, compression, uncompressed_size, crc, start_ns, end_ns)
-
-
-class _ChunkReader:
-    """Chunks of one file read through one open descriptor (``os.pread``) and one zstd context: one pass."""
-
-    def __init__(self, path: Path, *, validate_crc: bool) -> None:
-        self.path, self.validate_crc = path, validate_crc
-        self.zstd: Any = None
-        try:
-            self.file = open(path, "rb")
-        except OSError as exc:
-            raise LogFormatError(f"cannot read run log {path}: {exc}") from exc
-
-    def __enter__(self) -> _ChunkReader:
-        return self
-
-    def __exit__(self, *exc_info: object) -> None:
-        self.file.close()
-
-    def data(self, chunk: _Chunk) -> bytes:
-        """The decompressed (and CRC-checked) records of ``chunk``."""
-        try:
-            body = os.pread(self.file.fileno(), chunk.body_size, chunk.body_offset)
-        except OSError as exc:
-            raise LogFormatError(f"cannot read run log {self.path}: {exc}") from exc
-        if len(body) != chunk.body_size:
-            raise LogFormatError(f"run log {self.path} ends inside the chunk at byte {chunk.offset} (it was cut since it was opened)")
-        if chunk.compression == "zstd" and self.zstd is None:
-            try:
-                import zstandard
-            except ImportError as exc:
-                raise LogFormatError(f"chunk at byte {chunk.offset} of {self.path} needs zstd: {exc}") from exc
-            self.zstd = zstandard.ZstdDecompressor()
-        return _decompress(self.path, chunk, body, validate_crc=self.validate_crc, zstd=self.zstd)
-
-
-def _decompress(path: Path, chunk: _Chunk, body: bytes, *, validate_crc: bool, zstd: Any) -> bytes:
-    """``zstd``: the ``zstandard.ZstdDecompressor`` for zstd chunks (reused across a pass)."""
-    try:
-        if chunk.compression == "zstd":
-            data = zstd.decompress(body, max_output_size=chunk.uncompressed_size)
-        elif chunk.compression == "":
-            data = body
-        elif chunk.compression == "lz4":
-            import lz4.frame  # type: ignore[import-not-found]
-
-            data = lz4.frame.decompress(body)
-        else:
-            raise LogFormatError(f"chunk at byte {chunk.offset} of {path} uses unknown compression {chunk.compression!r}")
-    except LogFormatError:
-        raise
-    except ImportError as exc:
-        raise LogFormatError(f"chunk at byte {chunk.offset} of {path} needs {chunk.compression}: {exc}") from exc
-    except Exception as exc:  # noqa: BLE001 - zstandard.ZstdError and friends
-        raise LogFormatError(f"chunk at byte {chunk.offset} of {path} does not decompress: {exc}") from exc
-    if len(data) != chunk.uncompressed_size:
-        raise LogFormatError(
-            f"chunk at byte {chunk.offset} of {path} decompresses to {len(data)} bytes, header says {chunk.uncompressed_size}"
-        )
-    if validate_crc and chunk.uncompressed_crc != 0 and zlib.crc32(data) != chunk.uncompressed_crc:
-        raise LogFormatError(f"chunk at byte {chunk.offset} of {path} fails its CRC check (corrupt file)")
-    return data
-
-
-def _index_chunk(path: Path, chunk: _Chunk, buf: bytes, scan: _Scan) -> dict[int, np.ndarray]:
-    """Walk a decompressed chunk: learn schemas/channels, index messages by channel."""
-    from mcap.data_stream import ReadDataStream
-    from mcap.records import Channel as McapChannel
-    from mcap.records import Schema
-
-    entries: dict[int, list[tuple[int, int]]] = {}
-    pos = 0
-    try:
-        while pos < len(buf):
-            opcode, length = _RECORD_HEAD.unpack_from(buf, pos)
-            body = pos + _RECORD_HEAD.size
-            if body + length > len(buf):
-                raise ValueError(f"record of {length} bytes overruns the chunk")
-            if opcode == _OP_MESSAGE:
-                channel_id, _, log_time, _ = _MESSAGE_HEAD.unpack_from(buf, body)
-                entries.setdefault(channel_id, []).append((log_time, pos))
-            elif opcode == _OP_SCHEMA:
-                s = Schema.read(ReadDataStream(io.BytesIO(buf[body : body + length])))
-                scan.schemas.setdefault(s.id, (s.name, s.encoding, s.data))
-            elif opcode == _OP_CHANNEL:
-                c = McapChannel.read(ReadDataStream(io.BytesIO(buf[body : body + length])))
-                scan.channels.setdefault(c.id, (c.topic, c.message_encoding, c.schema_id))
-            pos = body + length
-    except Exception as exc:  # noqa: BLE001 - damaged records inside a chunk
-        raise LogFormatError(f"chunk at byte {chunk.offset} of {path} has a damaged record at {pos}: {exc}") from exc
-    return {cid: np.array(e, dtype=_INDEX_ENTRY) for cid, e in entries.items()}
-
-
-_LENGTH_BYTES = np.arange(1, 1 + _U64.size)  # a record's body length follows its opcode byte
-
-
-def _slices(buf: bytes, offsets: np.ndarray) -> list[bytes]:
-    """The data of the message records at ``offsets`` in a decompressed chunk.
-
-    The record lengths are gathered with numpy at once; only the slicing is
-    per message.
-    """
-    if not len(offsets):
-        return []
-    size = len(buf)
-    if int(offsets.max()) + _RECORD_HEAD.size > size:
-        raise LogFormatError(
-            f"a message index points outside its chunk (corrupt file): offset {int(offsets.max())} in {size} bytes"
-        )
-    at = offsets.astype(np.int64)
-    lengths = np.frombuffer(buf, dtype=np.uint8)[at[:, None] + _LENGTH_BYTES].view("<u8")[:, 0]
-    if int(lengths.max()) > size:
-        raise LogFormatError("a message index points past the end of its chunk (corrupt file)")
-    ends = at + _RECORD_HEAD.size + lengths.astype(np.int64)
-    if int(ends.max()) > size:
-        raise LogFormatError("a message index points past the end of its chunk (corrupt file)")
-    starts = (at + (_RECORD_HEAD.size + _MESSAGE_HEAD.size)).tolist()
-    return [buf[a:b] for a, b in zip(starts, ends.tolist())]
-
-
-# ----------------------------------------------------------------- workers
-#: Most processes ``Run.arrays_many`` decodes with by default.
-MAX_WORKERS = 4
-#: Fewer wanted messages than this are decoded in this process alone (a fork costs a few ms).
-PARALLEL_MIN_MESSAGES = 20_000
-
-_T = TypeVar("_T")
-
-
-def _default_workers(messages: int) -> int:
-    if messages < PARALLEL_MIN_MESSAGES:
-        return 1
-    try:
-        cpus = len(os.sched_getaffinity(0))
-    except AttributeError:  # not Linux
-        cpus = os.cpu_count() or 1
-    return max(1, min(cpus, MAX_WORKERS))
-
-
-def _split_evenly(n: int, parts: int) -> list[tuple[int, int]]:
-    """``parts`` contiguous ``(lo, hi)`` ranges covering ``range(n)`` (fewer when ``n`` is small)."""
-    parts = max(1, min(parts, n))
-    bounds = [round(k * n / parts) for k in range(parts + 1)]
-    return [(lo, hi) for lo, hi in zip(bounds[:-1], bounds[1:])]
-
-
-def _can_fork() -> bool:
-    """``os.fork`` is safe here: Linux, and no other Python thread (its held locks would stay held in a child)."""
-    return sys.platform == "linux" and threading.active_count() == 1
-
-
-def _in_forked_workers(work: Callable[[int, int], _T], ranges: list[tuple[int, int]]) -> list[_T]:
-    """``[work(lo, hi) for lo, hi in ranges]``, all ranges but the first computed in forked child processes.
-
-    Each child runs ``work`` on its range and sends the result back pickled
-    through a pipe while this process works on the first range; results are
-    returned in range order. A child that fails (an exception, a signal, a
-    result that does not arrive whole) sends nothing and its range is
-    computed again here, so an error is raised here, in range order, exactly
-    as a sequential pass raises it. Without ``_can_fork`` it is that
-    sequential pass.
-    """
-    if len(ranges) < 2 or not _can_fork():
-        return [work(lo, hi) for lo, hi in ranges]
-    children: dict[int, tuple[int, int]] = {}  # range index -> (pid, read end of its pipe), until reaped
-    try:
-        for n, (lo, hi) in enumerate(ranges[1:], start=1):
-            try:
-                children[n] = _fork_worker(work, lo, hi)
-            except OSError:  # no more processes: the ranges left are computed here
-                break
-        results = [work(*ranges[0])]
-        for n, (lo, hi) in enumerate(ranges[1:], start=1):
-            ok, value = _child_result(*children.pop(n)) if n in children else (False, None)
-            results.append(value if ok else work(lo, hi))
-        return results
-    finally:
-        for pid, fd in children.values():  # left by an exception (an interrupt): stop and reap them
-            with contextlib.suppress(OSError):
-                os.close(fd)
-            with contextlib.suppress(OSError):
-                os.kill(pid, signal.SIGKILL)
-                os.waitpid(pid, 0)
-
-
-_F_SETPIPE_SZ = 1031  # Linux fcntl: a pipe's capacity (default 64 KiB)
-_PIPE_BYTES = 1 << 20
-_SIZES = struct.Struct("<QQ")  # pickle stream bytes, number of out-of-band buffers
-
-
-def _fork_worker(work: Callable[[int, int], Any], lo: int, hi: int) -> tuple[int, int]:
-    """Fork a child that sends ``work(lo, hi)`` back; return its pid and the read end of its pipe.
-
-    The result goes as a protocol-5 pickle with out-of-band buffers (the
-    numpy arrays' memory is written to the pipe as it is, not copied into
-    the pickle first): sizes, pickle stream, then each buffer.
-    """
-    import fcntl  # POSIX only, as fork is
-
-    read_fd, write_fd = os.pipe()
-    with contextlib.suppress(OSError):
-        fcntl.fcntl(write_fd, _F_SETPIPE_SZ, _PIPE_BYTES)
-    pid = os.fork()
-    if pid == 0:  # the child: compute, send, leave without running the parent's exit handlers
-        status = 1
-        try:
-            os.close(read_fd)
-            buffers: list[pickle.PickleBuffer] = []
-            stream = pickle.dumps(work(lo, hi), protocol=5, buffer_callback=buffers.append)
-            raws = [b.raw() for b in buffers]
-            with os.fdopen(write_fd, "wb", buffering=0) as out:
-                for part in (_SIZES.pack(len(stream), len(raws)), struct.pack(f"<{len(raws)}Q", *(r.nbytes for r in raws)), stream, *raws):
-                    view = memoryview(part)
-                    while len(view):
-                        view = view[out.write(view) :]
-            status = 0
-        except BaseException:  # noqa: BLE001 - the parent recomputes the range and raises the error itself
-            pass
-        finally:
-            os._exit(status)
-    os.close(write_fd)
-    return pid, read_fd
-
-
-def _read_exact(pipe: io.FileIO, size: int) -> bytearray | None:
-    """``size`` bytes from ``pipe``, ``None`` if it ends first."""
-    data = bytearray(size)
-    view = memoryview(data)
-    while len(view):
-        got = pipe.readinto(view)
-        if not got:
-            return None
-        view = view[got:]
-    return data
-
-
-def _child_result(pid: int, fd: int) -> tuple[bool, Any]:
-    """``(True, result)`` of a child that finished, else ``(False, None)``; reaps it and closes ``fd``."""
-    try:
-        with os.fdopen(fd, "rb", buffering=0) as pipe:
-            value = _receive(pipe)
-    except BaseException:  # an interrupt while waiting: stop the child, reap it, go on with the interrupt
-        with contextlib.suppress(OSError):
-            os.kill(pid, signal.SIGKILL)
-        os.waitpid(pid, 0)
-        raise
-    _, status = os.waitpid(pid, 0)
-    return (True, value[0]) if status == 0 and value is not None else (False, None)
-
-
-def _receive(pipe: io.FileIO) -> tuple[Any] | None:
-    """What ``_fork_worker``'s child sent, as a 1-tuple; ``None`` if it did not arrive whole."""
-    head = _read_exact(pipe, _SIZES.size)
-    if head is None:
-        return None
-    stream_size, count = _SIZES.unpack(head)
-    sizes = _read_exact(pipe, 8 * count)
-    stream = _read_exact(pipe, stream_size) if sizes is not None else None
-    if stream is None:
-        return None
-    buffers = [_read_exact(pipe, size) for size in struct.unpack(f"<{count}Q", sizes)]
-    if any(b is None for b in buffers):
-        return None
-    try:
-        return (pickle.loads(stream, buffers=buffers),)
-    except Exception:  # noqa: BLE001 - a damaged payload: recompute
-        return None
-
-
-def _recovery_note(scan: _Scan, size: int) -> str:
-    if scan.cut_at is not None and scan.cut_at < size:
-        tail = f"the last {size - scan.cut_at} bytes (an incomplete record) were ignored"
-    else:
-        tail = "no incomplete record at the end"
-    where = "after its data section" if scan.data_end else "before its summary"
-    return f"never finished: the file ends {where} with no footer; {tail}"
-
-
-# ------------------------------------------------------------------ columns
-class _TopicColumns:
-    """Builds one topic's numpy columns batch by batch (bounded temporaries, one concatenation at the end).
-
-    JSON messages are decoded with msgspec into a struct of only the wanted
-    fields (others are skipped, about three times faster than decoding dicts
-    and picking fields). Messages are gathered over chunks into batches of
-    about ``batch_bytes`` of JSON, each decoded in one call and turned into
-    numpy arrays at once, so the per-call costs are paid per batch, not per
-    chunk.
-    """
-
-    def __init__(
-        self, info: ChannelInfo, wanted: list[str] | None, *, path: Path, first: bytes | None, batch_bytes: int = 4 << 20
-    ) -> None:
-        import msgspec
-
-        self.topic, self.path, self.raw = info.topic, path, info.schema is None
-        self.times: list[np.ndarray] = []
-        self.parts: dict[str, list[np.ndarray]] = {}
-        self.batch: list[bytes] = []
-        self.batch_bytes, self.pending_bytes = batch_bytes, 0
-        if self.raw:
-            return
-        properties: dict[str, Any] = dict(info.schema.get("properties", {}))
-        if not properties and first is not None:
-            properties = {key: {} for key in _decode_objects([first], topic=info.topic, path=path)[0]}
-        if wanted is not None:
-            properties = {name: properties.get(name, {}) for name in wanted}
-        self.names = [name for name in properties if name not in TIME_KEYS]
-        self.properties = properties
-        row = msgspec.defstruct(
-            "Row",
-            [(f"f{i}", object, None) for i in range(len(self.names))],
-            rename={f"f{i}": n for i, n in enumerate(self.names)},
-            gc=False,  # rows are not tracked by the cyclic GC: no collections while decoding a million
-        )
-        self.decoder = msgspec.json.Decoder(list[row])
-        self.getters = [operator.attrgetter(f"f{i}") for i in range(len(self.names))]
-
-    def _columns_of(self, values: list[Any], name: str) -> dict[str, list[Any]]:
-        prop = self.properties[name]
-        if prop.get("type") == "object" and "properties" in prop:
-            return {f"{name}_{sub}": [v.get(sub) if isinstance(v, dict) else None for v in values] for sub in prop["properties"]}
-        return {name: values}
-
-    def _prop(self, column: str) -> dict[str, Any]:
-        if column in self.properties:
-            return self.properties[column]
-        name, sub = next((n, column[len(n) + 1 :]) for n in self.names if column.startswith(f"{n}_"))
-        return self.properties[name]["properties"][sub]
-
-    def add(self, log_times: np.ndarray, datas: list[bytes]) -> None:
-        if not datas:
-            return
-        self.times.append(log_times)
-        if self.raw:
-            data = np.empty(len(datas), dtype=object)
-            data[:] = datas
-            self.parts.setdefault("data", []).append(data)
-            return
-        piece = b",".join(datas)
-        self.batch.append(piece)
-        self.pending_bytes += len(piece)
-        if self.pending_bytes >= self.batch_bytes:
-            self._decode_batch()
-
-    def _decode_batch(self) -> None:
-        import msgspec
-
-        if not self.batch:
-            return
-        text = b"[" + b",".join(self.batch) + b"]"
-        self.batch, self.pending_bytes = [], 0
-        try:
-            rows = self.decoder.decode(text)
-        except (msgspec.DecodeError, msgspec.ValidationError) as exc:
-            raise LogFormatError(f"channel {self.topic!r} of {self.path} holds a message that is not a JSON object: {exc}") from exc
-        del text
-        for name, getter in zip(self.names, self.getters):
-            for column, values in self._columns_of(list(map(getter, rows)), name).items():
-                try:
-                    array = _column(values, self._prop(column))
-                except (TypeError, ValueError) as exc:
-                    raise LogFormatError(
-                        f"field {column!r} of channel {self.topic!r} in {self.path} holds a value of another type "
-                        f"than its schema's {self._prop(column).get('type')!r}: {exc}"
-                    ) from exc
-                self.parts.setdefault(column, []).append(array)
-
-    def take(self) -> tuple[list[np.ndarray], dict[str, list[np.ndarray]]]:
-        """What was gathered so far, ``(times, parts)``, handed over (see ``merge``) and cleared here."""
-        self._decode_batch()
-        state = (self.times, self.parts)
-        self.times, self.parts = [], {}
-        return state
-
-    def merge(self, state: tuple[list[np.ndarray], dict[str, list[np.ndarray]]]) -> None:
-        """Append a ``take`` of later chunks."""
-        times, parts = state
-        self.times.extend(times)
-        for column, arrays in parts.items():
-            self.parts.setdefault(column, []).extend(arrays)
-
-    def finish(self, wall_ns0: int) -> dict[str, np.ndarray]:
-        self._decode_batch()
-        times = np.concatenate(self.times).astype(np.int64) if self.times else np.zeros(0, dtype=np.int64)
-        in_order = bool(np.all(times[1:] >= times[:-1]))  # then the stable sort below is the identity
-        order = None if in_order else np.argsort(times, kind="stable")
-        out: dict[str, np.ndarray] = {"log_time_ns": times if in_order else times[order]}
-        out["time_s"] = (out["log_time_ns"] - wall_ns0) / 1e9
-        if self.raw:
-            columns = ["data"]
-        else:
-            columns = [c for name in self.names for c in self._columns_of([], name)]
-        for column in columns:
-            parts = self.parts.get(column)
-            if not parts:
-                array = np.empty(0, dtype=object) if self.raw else _column([], self._prop(column))
-            else:
-                array = _concatenate(parts)
-            out[column] = array if in_order else array[order]
-        return out
-
-
-def _concatenate(parts: list[np.ndarray]) -> np.ndarray:
-    """Chunks' arrays of one field as one; rows of unequal width become an object array of lists."""
-    if all(p.ndim == 1 and p.dtype != object for p in parts) or all(p.dtype == object for p in parts):
-        return np.concatenate(parts)
-    widths = {p.shape[1] for p in parts if p.ndim == 2 and len(p)}
-    if all(p.ndim == 2 or len(p) == 0 for p in parts) and len(widths) <= 1:
-        width = widths.pop() if widths else 0
-        return np.concatenate([p.reshape(len(p), width) for p in parts])
-    rows: list[Any] = []
-    for p in parts:
-        rows.extend(p.tolist())
-    column = np.empty(len(rows), dtype=object)
-    column[:] = rows
-    return column
-
-
-def _decode_objects(datas: list[bytes], *, topic: str, path: Path) -> list[Any]:
-    """``datas`` decoded as one JSON array (msgspec: ~3x the stdlib's speed)."""
-    import msgspec
-
-    if not datas:
-        return []
-    try:
-        return msgspec.json.decode(b"[" + b",".join(datas) + b"]")
-    except msgspec.DecodeError as exc:
-        raise LogFormatError(f"channel {topic!r} of {path} holds a message that is not JSON: {exc}") from exc
-
-
-def _column(values: list[Any], prop: dict[str, Any]) -> np.ndarray:
-    kinds = prop.get("type")
-    kinds = set(kinds) if isinstance(kinds, list) else {kinds}
-    kinds.discard("null")
-    if kinds == {"integer"}:
-        if None not in values:
-            return np.array(values, dtype=np.int64)
-        return np.array(values, dtype=np.float64)
-    if kinds == {"number"}:
-        return np.array(values, dtype=np.float64)
-    if kinds == {"boolean"}:
-        return np.array(list(map(bool, values)), dtype=bool)
-    if kinds == {"array"}:
-        lengths = {len(v) for v in values if isinstance(v, list)}
-        if len(lengths) == 1 and all(isinstance(v, list) for v in values):
-            return np.array(values, dtype=np.float64).reshape(len(values), lengths.pop())
-        if not values:
-            return np.zeros((0, 0), dtype=np.float64)
-    column = np.empty(len(values), dtype=object)
-    column[:] = values
-    return column

@@ -12,7 +12,8 @@ import pytest
 
 from logs import channels
 from logs.errors import LogFormatError
-from logs.reader import MCAP_MAGIC, open_run
+from logs.mcap_format import MAGIC as MCAP_MAGIC
+from logs.reader import open_run
 
 ROOT = Path(__file__).resolve().parents[2]
 SAMPLE = ROOT / "tests" / "data" / "sample_run.mcap"

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import logs.reader as reader
+import logs.workers as forking
 from logs import channels
 from logs.errors import LogFormatError
 from logs.reader import open_run
@@ -20,10 +20,10 @@ SAMPLE = ROOT / "tests" / "data" / "sample_run.mcap"
 @pytest.fixture
 def forks(monkeypatch: pytest.MonkeyPatch) -> list[tuple[int, int]]:
     """The ranges handed to forked children (the test needs the forked path, not the sequential fallback)."""
-    if not reader._can_fork():
+    if not forking.can_fork():
         pytest.skip("os.fork is not safe here (not Linux, or another Python thread is running)")
     ranges: list[tuple[int, int]] = []
-    original = reader._fork_worker
+    original = forking._fork_worker
 
     def counting(work, lo, hi):  # noqa: ANN001, ANN202 - same signature as the original
         ranges.append((lo, hi))
@@ -31,7 +31,7 @@ def forks(monkeypatch: pytest.MonkeyPatch) -> list[tuple[int, int]]:
         PIDS.append(pid)
         return pid, fd
 
-    monkeypatch.setattr(reader, "_fork_worker", counting)
+    monkeypatch.setattr(forking, "_fork_worker", counting)
     PIDS.clear()
     return ranges
 
@@ -72,7 +72,7 @@ def test_forked_workers_give_the_same_arrays(forks: list[tuple[int, int]], worke
 
 def test_small_runs_stay_in_one_process(forks: list[tuple[int, int]]) -> None:
     run = open_run(SAMPLE)
-    assert run.message_count < reader.PARALLEL_MIN_MESSAGES
+    assert run.message_count < forking.PARALLEL_MIN_MESSAGES
     run.arrays_many(run.topics)
     assert not forks
 
@@ -110,7 +110,7 @@ def test_a_damaged_chunk_in_this_processs_share_stops_the_children(tmp_path: Pat
 def test_split_evenly_covers_every_chunk_once() -> None:
     for n in (0, 1, 2, 7, 3600):
         for parts in (1, 2, 3, 4):
-            ranges = reader._split_evenly(n, parts)
+            ranges = forking.split_evenly(n, parts)
             covered = [k for lo, hi in ranges for k in range(lo, hi)]
             assert covered == list(range(n)) and all(hi > lo for lo, hi in ranges) or n == 0
 
