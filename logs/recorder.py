@@ -12,7 +12,8 @@ the last flush period. ``close()`` drains the queue and finishes the file
 (summary, footer); a file that was never finished is still readable by
 ``logs.reader.open_run``.
 
-File layout (what a reader may rely on):
+File layout (what a reader may rely on; ``logs/run_file.py`` opens the file
+and writes everything before the first message):
 
 * header, then the ``run`` metadata record and every attachment, written
   before the first message, so an unfinished file has them;
@@ -46,10 +47,7 @@ previous value at close; pass ``None`` to leave it alone.
 from __future__ import annotations
 
 import collections
-import json
 import os
-import re
-import socket
 import sys
 import threading
 import time
@@ -59,16 +57,15 @@ from pathlib import Path
 from types import TracebackType
 from typing import Any, BinaryIO
 
-import msgspec
-
 from logs.channels import (
     ALL_CHANNELS,
-    METADATA_RUN,
     METADATA_RUN_END,
     RECORDER,
     Channel,
 )
 from logs.errors import LogError
+from logs.payloads import encode_payload
+from logs.run_file import open_new_file, run_metadata, start_file
 
 #: Default bound of the record queue: 30 s of a 400 Hz loop at ~10 records a tick.
 DEFAULT_QUEUE_SIZE = 120_000
@@ -85,62 +82,20 @@ _FLUSH_CHECK_EVERY = 256
 #: The writer gives up the GIL every this many records (~100 µs of work).
 _YIELD_EVERY = 32
 
-_MEDIA_TYPES = {".json": "application/json", ".toml": "application/toml", ".txt": "text/plain"}
-_SAFE_NAME = re.compile(r"[^A-Za-z0-9_.-]+")
 
 
-def default_run_path(directory: str | os.PathLike[str], aircraft_name: str, *, now: datetime | None = None) -> Path:
-    """``<directory>/<UTC timestamp>-<aircraft>.mcap``, e.g. ``runs/20261213T090102Z-paper.mcap``.
-
-    The timestamp is ``now`` (default: the current UTC time); the aircraft
-    name is reduced to letters, digits, ``_``, ``.`` and ``-``. The path may
-    exist; :meth:`McapRecorder.create` picks a free one.
-    """
-    stamp = (now or datetime.now(timezone.utc)).strftime("%Y%m%dT%H%M%SZ")
-    safe = _SAFE_NAME.sub("_", aircraft_name).strip("_.") or "aircraft"
-    return Path(directory) / f"{stamp}-{safe}.mcap"
-
-
-def software_version() -> str:
-    """The installed package version, else the one in the source tree's pyproject.toml."""
-    from importlib import metadata
-
-    try:
-        return metadata.version("hil-autopilot")
-    except metadata.PackageNotFoundError:
-        pass
-    import tomllib
-
-    pyproject = Path(__file__).resolve().parents[1] / "pyproject.toml"
-    try:
-        return str(tomllib.loads(pyproject.read_text())["project"]["version"])
-    except (OSError, KeyError, tomllib.TOMLDecodeError):
-        return "unknown"
-
-
-def _media_type(name: str) -> str:
-    return _MEDIA_TYPES.get(Path(name).suffix.lower(), "application/octet-stream")
-
-
-def _numpy_to_builtin(value: Any) -> Any:
-    """msgspec's hook for what it cannot encode itself: numpy scalars and arrays become Python values."""
-    tolist = getattr(value, "tolist", None)
-    if tolist is None:
-        raise TypeError(f"cannot encode {type(value).__name__} as JSON")
-    return tolist()
-
-
-_ENCODER = msgspec.json.Encoder(enc_hook=_numpy_to_builtin)
-
-
-def encode_payload(payload: Mapping[str, Any]) -> bytes:
-    """Compact JSON of ``payload`` (msgspec: ~1 µs, a quarter of the stdlib's time).
-
-    NaN and infinities become ``null``, numpy values plain numbers; floats
-    are written in their shortest round-trip form, so they read back exactly.
-    Raises ``TypeError`` when a value cannot be JSON at all.
-    """
-    return _ENCODER.encode(payload)
+def _check_options(
+    queue_size: int, flush_period_s: float, chunk_size_bytes: int, gil_switch_interval_s: float | None
+) -> None:
+    """``LogError`` naming the option, the value and what is allowed, for ``McapRecorder.create``."""
+    if queue_size < 1:
+        raise LogError(f"queue_size must be at least 1, got {queue_size}")
+    if not 0.0 < flush_period_s <= 1.0:
+        raise LogError(f"flush_period_s must be in (0, 1] s, got {flush_period_s}")
+    if chunk_size_bytes < 1024:
+        raise LogError(f"chunk_size_bytes must be at least 1024, got {chunk_size_bytes}")
+    if gil_switch_interval_s is not None and gil_switch_interval_s <= 0.0:
+        raise LogError(f"gil_switch_interval_s must be positive or None, got {gil_switch_interval_s}")
 
 
 class McapRecorder:
@@ -210,66 +165,68 @@ class McapRecorder:
     ) -> McapRecorder:
         """Open a new run log and start its writer thread.
 
-        Parameters
-        ----------
-        path_or_dir:
-            A file path ending in ``.mcap`` (must not exist: never
-            overwritten), or a directory (any other path; created if needed)
-            in which to create ``<UTC timestamp>-<aircraft>.mcap`` (with
-            ``-1``, ``-2``, ... if that name is taken); ``None`` means ``runs/``.
-        aircraft_name:
-            Used in the default file name and written to the ``run`` metadata.
-        metadata:
-            Extra ``run`` metadata (values turned into strings); overrides the
-            defaults ``software_version``, ``command_line``, ``host``,
-            ``start_time_utc``, ``aircraft``.
-        attachments:
-            Name -> bytes, e.g. ``logs.channels.ATTACHMENT_CONTROLLER``; the
-            media type follows the extension (``.json``, ``.toml``, ``.txt``).
-        queue_size:
-            Most records waiting for the writer; beyond it records are dropped
-            and counted. Default 120 000.
-        flush_period_s:
-            Longest time between two flushes (chunk closed, file flushed);
-            default 0.5 s, at most 1 s.
-        chunk_size_bytes:
-            Uncompressed size at which a chunk is closed before the flush
-            period ends; default 256 KiB.
-        fsync:
-            ``os.fsync`` after each flush, so a power loss also loses at most
-            one flush period (default ``True``).
-        run_clock:
-            ``(wall_ns0, mono_ns0)`` anchoring ``log_time``; default: the
-            current ``time.time_ns()`` and ``time.monotonic_ns()``.
-        gil_switch_interval_s:
-            Upper bound set on ``sys.getswitchinterval()`` while open (default
-            0.5 ms); ``None`` leaves it alone.
-        channels:
-            The channels to register (default all of ``logs.channels``).
+        ``path_or_dir``: a ``.mcap`` path that must not exist (never overwritten),
+        or a directory (any other path; created if needed) to hold ``<UTC
+        timestamp>-<aircraft>.mcap`` (``-1``, ``-2``, ... if taken); ``None``
+        means ``runs/``. ``aircraft_name`` goes into that name and the ``run``
+        metadata; ``metadata`` adds to the ``run`` metadata (values become
+        strings), overriding its defaults ``software_version``,
+        ``command_line``, ``host``, ``start_time_utc``, ``aircraft``.
+        ``attachments``: name (``logs.channels.ATTACHMENT_*``) -> bytes, media
+        type by extension (``.json``, ``.toml``, ``.txt``).
+        ``queue_size`` (default 120 000) bounds the records waiting for the
+        writer: beyond it they are dropped and counted. ``flush_period_s``
+        (default 0.5 s, at most 1 s) is the longest time between two flushes
+        (chunk closed, file flushed); a chunk closes earlier at
+        ``chunk_size_bytes`` uncompressed (default 256 KiB). ``fsync``
+        (default ``True``) syncs each flush, so a power loss also loses at
+        most one flush period. ``run_clock`` ``(wall_ns0, mono_ns0)`` anchors
+        ``log_time`` (default: ``time.time_ns()``, ``time.monotonic_ns()``
+        now). ``gil_switch_interval_s`` bounds ``sys.getswitchinterval()``
+        while open (default 0.5 ms; ``None``: left alone). ``channels`` (default
+        all of ``logs.channels``) are registered.
         """
-        if queue_size < 1:
-            raise LogError(f"queue_size must be at least 1, got {queue_size}")
-        if not 0.0 < flush_period_s <= 1.0:
-            raise LogError(f"flush_period_s must be in (0, 1] s, got {flush_period_s}")
-        if chunk_size_bytes < 1024:
-            raise LogError(f"chunk_size_bytes must be at least 1024, got {chunk_size_bytes}")
-        if gil_switch_interval_s is not None and gil_switch_interval_s <= 0.0:
-            raise LogError(f"gil_switch_interval_s must be positive or None, got {gil_switch_interval_s}")
-        if run_clock is None:
-            run_clock = (time.time_ns(), time.monotonic_ns())
-        wall_ns0, mono_ns0 = (int(run_clock[0]), int(run_clock[1]))
+        _check_options(queue_size, flush_period_s, chunk_size_bytes, gil_switch_interval_s)
+        clock = run_clock if run_clock is not None else (time.time_ns(), time.monotonic_ns())
+        wall_ns0, mono_ns0 = int(clock[0]), int(clock[1])
         start_utc = datetime.fromtimestamp(wall_ns0 / 1e9, timezone.utc)
-        path, file = _open_new_file(path_or_dir, aircraft_name, start_utc)
-
+        path, file = open_new_file(path_or_dir, aircraft_name, start_utc)
+        try:
+            started = start_file(
+                file,
+                chunk_size_bytes=chunk_size_bytes,
+                channels=tuple(channels),
+                run_metadata=run_metadata(aircraft_name, metadata, wall_ns0, mono_ns0, start_utc, queue_size),
+                attachments=dict(attachments or {}),
+                log_time_ns=wall_ns0,
+            )
+        except Exception as exc:
+            file.close()
+            raise LogError(f"cannot start run log {path}: {exc}") from exc
         self = object.__new__(cls)
+        self._init(path, file, started, queue_size, flush_period_s, fsync, (wall_ns0, mono_ns0))
+        self._start_writer(gil_switch_interval_s)
+        return self
+
+    def _init(
+        self,
+        path: Path,
+        file: BinaryIO,
+        started: tuple[Any, dict[str, int], dict[str, bool]],
+        queue_size: int,
+        flush_period_s: float,
+        fsync: bool,
+        run_clock: tuple[int, int],
+    ) -> None:
+        """Every field but the writer thread's, on a started file (``create`` is the only caller)."""
         self._path = path
         self._file = file
+        self._writer, self._channel_ids, self._encodings = started
         self._queue = collections.deque()
         self._queue_size = int(queue_size)
         self._flush_period_s = float(flush_period_s)
         self._fsync = bool(fsync)
-        self._wall_ns0 = wall_ns0
-        self._mono_ns0 = mono_ns0
+        self._wall_ns0, self._mono_ns0 = run_clock
         self._records = 0
         self._dropped = 0
         self._written = 0
@@ -277,22 +234,11 @@ class McapRecorder:
         self._error: BaseException | None = None
         self._run_end: dict[str, str] = {}
         self._closed = False
-        self._last_mono_ns = mono_ns0
+        self._last_mono_ns = self._mono_ns0
         self._sequences: dict[str, int] = {}
-        try:
-            self._writer, self._channel_ids, self._encodings = _start_file(
-                file,
-                chunk_size_bytes=chunk_size_bytes,
-                channels=tuple(channels),
-                run_metadata=_run_metadata(
-                    aircraft_name, metadata, wall_ns0, mono_ns0, start_utc, queue_size
-                ),
-                attachments=dict(attachments or {}),
-                log_time_ns=wall_ns0,
-            )
-        except Exception as exc:
-            file.close()
-            raise LogError(f"cannot start run log {path}: {exc}") from exc
+
+    def _start_writer(self, gil_switch_interval_s: float | None) -> None:
+        """Lower the GIL switch interval if asked (restored at close), open the queue, start the writer thread."""
         self._previous_switch_interval_s = None
         if gil_switch_interval_s is not None and sys.getswitchinterval() > gil_switch_interval_s:
             self._previous_switch_interval_s = sys.getswitchinterval()
@@ -300,9 +246,8 @@ class McapRecorder:
         self._stop = threading.Event()
         self._lock = threading.Lock()
         self._open = True
-        self._thread = threading.Thread(target=self._run_writer, name=f"mcap-writer {path.name}", daemon=True)
+        self._thread = threading.Thread(target=self._run_writer, name=f"mcap-writer {self._path.name}", daemon=True)
         self._thread.start()
-        return self
 
     # ------------------------------------------------------------------ port
     def record(self, topic: str, mono_ns: int, payload: Mapping[str, Any]) -> None:
@@ -545,123 +490,3 @@ class McapRecorder:
         self._file.close()
 
 
-def _open_new_file(
-    path_or_dir: str | os.PathLike[str] | None, aircraft_name: str, start_utc: datetime
-) -> tuple[Path, BinaryIO]:
-    """Create the run's file exclusively (``open(..., "xb")``): never overwrite."""
-    target = Path("runs") if path_or_dir is None else Path(path_or_dir)
-    is_dir = (
-        path_or_dir is None
-        or target.is_dir()
-        or str(path_or_dir).endswith(("/", os.sep))
-        or target.suffix.lower() != ".mcap"
-    )
-    try:
-        if not is_dir:
-            target.parent.mkdir(parents=True, exist_ok=True)
-            try:
-                return target, open(target, "xb")
-            except FileExistsError:
-                raise LogError(f"run log {target} already exists; refusing to overwrite it") from None
-        target.mkdir(parents=True, exist_ok=True)
-        base = default_run_path(target, aircraft_name, now=start_utc)
-        for n in range(1000):
-            candidate = base if n == 0 else base.with_name(f"{base.stem}-{n}{base.suffix}")
-            try:
-                return candidate, open(candidate, "xb")
-            except FileExistsError:
-                continue
-        raise LogError(f"no free run log name like {base} (tried 1000)")
-    except OSError as exc:
-        raise LogError(f"cannot create run log in {target}: {exc}") from exc
-
-
-#: The packages whose source is digested into ``source_sha256``.
-SOURCE_PACKAGES = ("autopilot", "design", "hil", "logs")
-
-
-def source_digest(root: Path | None = None, packages: tuple[str, ...] = SOURCE_PACKAGES) -> str:
-    """SHA-256 over the ``.py`` files and shipped data of the project's packages.
-
-    ``software_version`` stays the same between commits; this digest does
-    not, so a run log says exactly which code flew (replay is bit-identical
-    only for the same code). Each file contributes its path relative to
-    ``root`` (default: the folder holding the packages) and its bytes, in
-    sorted order; ``__pycache__`` is skipped.
-    """
-    import hashlib
-
-    base = Path(__file__).resolve().parents[1] if root is None else Path(root)
-    digest = hashlib.sha256()
-    for package in packages:
-        files = sorted(
-            p for p in (base / package).rglob("*")
-            if p.is_file() and p.suffix in (".py", ".toml", ".service") and "__pycache__" not in p.parts
-        )
-        for path in files:
-            digest.update(path.relative_to(base).as_posix().encode() + b"\0")
-            digest.update(path.read_bytes())
-            digest.update(b"\0")
-    return digest.hexdigest()
-
-
-def _run_metadata(
-    aircraft_name: str,
-    extra: Mapping[str, Any] | None,
-    wall_ns0: int,
-    mono_ns0: int,
-    start_utc: datetime,
-    queue_size: int,
-) -> dict[str, str]:
-    values: dict[str, Any] = {
-        "software_version": software_version(),
-        "source_sha256": source_digest(),
-        "command_line": " ".join(sys.argv),
-        "host": socket.gethostname(),
-        "start_time_utc": start_utc.isoformat(timespec="milliseconds"),
-        "aircraft": aircraft_name,
-        "python": sys.version.split()[0],
-        **(extra or {}),
-        "run_clock_wall_ns": wall_ns0,
-        "run_clock_mono_ns": mono_ns0,
-        "recorder_queue_size": queue_size,
-    }
-    return {str(k): str(v) for k, v in values.items()}
-
-
-def _start_file(
-    file: BinaryIO,
-    *,
-    chunk_size_bytes: int,
-    channels: tuple[Channel, ...],
-    run_metadata: dict[str, str],
-    attachments: dict[str, bytes],
-    log_time_ns: int,
-) -> tuple[Any, dict[str, int], dict[str, bool]]:
-    from logs.mcap_writer import McapWriter
-
-    writer = McapWriter(file, chunk_size=chunk_size_bytes)
-    writer.start(profile="", library=f"hil-autopilot {software_version()}")
-    writer.add_metadata(METADATA_RUN, run_metadata)
-    for name, data in attachments.items():
-        writer.add_attachment(
-            create_time=log_time_ns, log_time=log_time_ns, name=name, media_type=_media_type(name), data=bytes(data)
-        )
-    channel_ids: dict[str, int] = {}
-    encodings: dict[str, bool] = {}
-    for channel in channels:
-        if channel.schema is None:
-            schema_id = 0
-        else:
-            schema_id = writer.register_schema(
-                name=channel.schema_name, encoding="jsonschema", data=json.dumps(channel.schema).encode()
-            )
-        channel_ids[channel.topic] = writer.register_channel(
-            topic=channel.topic,
-            message_encoding=channel.message_encoding,
-            schema_id=schema_id,
-            metadata={"description": channel.description},
-        )
-        encodings[channel.topic] = channel.schema is None
-    file.flush()
-    return writer, channel_ids, encodings

@@ -96,9 +96,9 @@ def _what_if(args: argparse.Namespace, run_log: object, controller_text: str | N
 def _replay(args: argparse.Namespace, run_log: object, controller_text: str | None) -> int:
     import json
 
-    from logs.channels import ATTACHMENT_CONTROLLER
     from autopilot.replay import replay_run
-    from logs.recorder import source_digest
+    from logs.channels import ATTACHMENT_CONTROLLER
+    from logs.run_file import source_digest
 
     if args.out:
         from logs.recorder import McapRecorder

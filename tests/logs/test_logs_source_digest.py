@@ -6,7 +6,8 @@ import shutil
 from pathlib import Path
 
 from logs.reader import open_run
-from logs.recorder import McapRecorder, source_digest
+from logs.recorder import McapRecorder
+from logs.run_file import source_digest
 
 ROOT = Path(__file__).resolve().parents[2]
 
