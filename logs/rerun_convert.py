@@ -5,7 +5,7 @@
 in the order they were recorded, and sends them to a ``rr.RecordingStream``
 column-wise in batches (``send_columns``), on the entity paths of
 ``logs/rerun_layout.py``. The live sink (``logs/rerun_live.py``) feeds it from
-its background thread; :func:`convert_run` feeds it from an MCAP run log.
+its background thread; ``logs/rerun_log.py`` feeds it from an MCAP run log.
 
 Flight time. Tick records (``/setpoint``, ``/command``, ``/controller_state``,
 ``/loop_timing``) carry ``flight_time_s`` and are drawn at it. Records without
@@ -38,8 +38,7 @@ from __future__ import annotations
 import bisect
 import math
 from collections.abc import Callable, Iterable, Mapping
-from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 import rerun as rr
@@ -47,14 +46,7 @@ import rerun as rr
 from logs import channels
 from logs import rerun_layout as lay
 from logs.errors import LogError
-
-if TYPE_CHECKING:
-    from design.controller_file import ControllerFile
-    from logs.reader import Run
-
-#: ``predictor(flight_time_s, airspeed_setpoint_m_s, pitch_setpoint_rad)`` ->
-#: ``(airspeed_predicted_m_s, pitch_predicted_rad)``, arrays of the same length.
-Predictor = Callable[[np.ndarray, np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]
+from logs.rerun_design import OutputLimits, Predictor
 
 #: foxglove.LogLevel -> Rerun text-log level.
 _LEVELS = {
@@ -64,11 +56,14 @@ _LEVELS = {
     channels.LEVEL_ERROR: "ERROR",
     channels.LEVEL_FATAL: "CRITICAL",
 }
-_TICK_TOPICS = frozenset(
+#: Records drawn at their own ``flight_time_s``.
+TICK_TOPICS = frozenset(
     {channels.SETPOINT.topic, channels.COMMAND.topic, channels.CONTROLLER_STATE.topic, channels.LOOP_TIMING.topic}
 )
-_MONO_TOPICS = frozenset({channels.TELEMETRY.topic, channels.SIM_TRUE_STATE.topic, channels.EVENTS.topic})
-_RAW_IN = channels.MAVLINK_IN.topic
+#: Records placed by a monotonic time relative to the latest tick (module docstring).
+MONO_TOPICS = frozenset({channels.TELEMETRY.topic, channels.SIM_TRUE_STATE.topic, channels.EVENTS.topic})
+#: Raw reads from the vehicle: only their ``SERVO_OUTPUT_RAW`` frames are drawn.
+RAW_IN = channels.MAVLINK_IN.topic
 _SERVO = "servo"  # pending kind of a SERVO_OUTPUT_RAW frame
 
 #: MAVLink ``SERVO_OUTPUT_RAW`` message id, and the frame start bytes of MAVLink 2 and 1.
@@ -101,44 +96,6 @@ def servo_output_raw_frame(data: bytes) -> bytes | None:
         i += total
     return None
 
-
-@dataclass(frozen=True)
-class OutputLimits:
-    """Actuator position limits to draw, in the command's units.
-
-    Elevator in rad (positive trailing edge down), throttle ``0..1``.
-    """
-
-    elevator_min_rad: float
-    elevator_max_rad: float
-    throttle_min_norm: float
-    throttle_max_norm: float
-
-    def __post_init__(self) -> None:
-        for name, low, high in (
-            ("elevator", self.elevator_min_rad, self.elevator_max_rad),
-            ("throttle", self.throttle_min_norm, self.throttle_max_norm),
-        ):
-            if not (math.isfinite(low) and math.isfinite(high) and low < high):
-                raise LogError(f"{name} limits must be finite with min < max, got min={low!r}, max={high!r}")
-
-    @classmethod
-    def from_controller(cls, controller: Mapping[str, Any]) -> OutputLimits:
-        """The limits of the ``outputs`` named ``elevator`` and ``throttle`` of a controller file."""
-        try:
-            outputs = {str(o["name"]): o for o in controller["outputs"]}
-            elevator, throttle = outputs["elevator"], outputs["throttle"]
-            return cls(
-                elevator_min_rad=float(elevator["min"]),
-                elevator_max_rad=float(elevator["max"]),
-                throttle_min_norm=float(throttle["min"]),
-                throttle_max_norm=float(throttle["max"]),
-            )
-        except (KeyError, TypeError, ValueError) as exc:
-            raise LogError(
-                f"controller file has no usable elevator/throttle limits in 'outputs' ({exc!r}); "
-                "expected entries named 'elevator' and 'throttle' with numeric 'min' and 'max'"
-            ) from exc
 
 
 class RerunConverter:
@@ -207,15 +164,15 @@ class RerunConverter:
         ``payload`` is the raw read for ``/mavlink/in``: only its ``SERVO_OUTPUT_RAW``
         frame is kept (the elevator the vehicle reports), placed at arrival ``mono_ns``.
         """
-        if topic == _RAW_IN:
+        if topic == RAW_IN:
             frame = servo_output_raw_frame(payload) if self._limits is not None else None
             if frame is not None:
                 self._pending.append((int(mono_ns), _SERVO, frame))
-        elif topic in _TICK_TOPICS:
+        elif topic in TICK_TOPICS:
             self._add_tick_record(topic, payload)
         elif topic == channels.EVENTS.topic:
             self._pending.append((int(mono_ns), topic, payload))
-        elif topic in _MONO_TOPICS:
+        elif topic in MONO_TOPICS:
             self._pending.append((int(payload["arrival_mono_ns"]), topic, payload))
 
     def _add_tick_record(self, topic: str, p: Mapping[str, Any]) -> None:
@@ -444,134 +401,3 @@ class RerunConverter:
 
 def _time_column(times_s: Iterable[float] | np.ndarray) -> rr.TimeColumn:
     return rr.TimeColumn(lay.TIMELINE, duration=np.asarray(times_s, dtype=np.float64))
-
-
-def convert_records(
-    records: Iterable[tuple[str, int, Mapping[str, Any]]],
-    recording: rr.RecordingStream,
-    *,
-    limits: OutputLimits | None = None,
-    predictor: Predictor | None = None,
-    batch_records: int = 50_000,
-) -> tuple[int, int]:
-    """Convert ``(topic, mono_ns, payload)`` records, in recorded order.
-
-    Returns ``(rows sent, records skipped as off their schema)``.
-    ``batch_records`` records are taken between two sends (default 50 000:
-    columns of a few MB each).
-    """
-    if batch_records < 1:
-        raise LogError(f"batch_records must be at least 1, got {batch_records}")
-    converter = RerunConverter(limits=limits, predictor=predictor)
-    converter.begin(recording)
-    rows = skipped = 0
-    for count, (topic, mono_ns, payload) in enumerate(records, start=1):
-        try:
-            converter.add(topic, mono_ns, payload)
-        except (KeyError, TypeError, ValueError, AttributeError):
-            skipped += 1
-        if count % batch_records == 0:
-            rows += converter.send(recording)
-    rows += converter.finish(recording)
-    return rows, skipped + converter.unplaceable
-
-
-@dataclass(frozen=True)
-class Conversion:
-    """What :func:`convert_run` drew: rows sent, records skipped as off their
-    schema, whether limits were drawn, where the prediction came from."""
-
-    rows: int
-    skipped: int
-    limits: bool
-    prediction: str
-
-
-def convert_run(
-    run: Run,
-    recording: rr.RecordingStream,
-    *,
-    predict: bool = True,
-    batch_records: int = 50_000,
-) -> Conversion:
-    """Convert a run log opened with ``logs.reader.open_run`` to ``recording``.
-
-    Messages are read in log-time order; their MCAP log time is mapped back
-    to the bridge's monotonic clock with the run's clock metadata
-    (``Run.run_clock``). The controller file attached to the run gives the
-    actuator limits and, with ``predict``, the design prediction
-    (:func:`design_predictor`); a run without a usable one (missing, or
-    refused by ``design.controller_file``) is drawn without them, and
-    :attr:`Conversion.prediction` says why.
-    """
-    limits, predictor, note = None, None, f"none: the run has no {channels.ATTACHMENT_CONTROLLER} attachment"
-    attachment = run.attachments.get(channels.ATTACHMENT_CONTROLLER)
-    if attachment is not None:
-        from design.controller_file import parse_controller_document
-        from design.errors import DesignError
-
-        try:
-            controller = parse_controller_document(
-                attachment.data.decode("utf-8"), source=f"{run.path}:{channels.ATTACHMENT_CONTROLLER}"
-            )
-        except (DesignError, UnicodeDecodeError) as exc:
-            note = f"none: the attached controller file is not usable ({exc})"
-        else:
-            limits = OutputLimits.from_controller(controller.document)
-            if predict:
-                predictor = design_predictor(controller)
-                note = f"design.prediction of controller {controller.sha256[:12]} at {controller.rate_hz:g} Hz"
-            else:
-                note = "none: not asked for"
-    topics = [t for t in run.topics if t in _TICK_TOPICS or t in _MONO_TOPICS or (t == _RAW_IN and limits is not None)]
-    rows, skipped = convert_records(
-        _run_records(run, topics), recording, limits=limits, predictor=predictor, batch_records=batch_records
-    )
-    return Conversion(rows=rows, skipped=skipped, limits=limits is not None, prediction=note)
-
-
-def design_predictor(controller: ControllerFile) -> Predictor:
-    """The design-predicted airspeed and pitch for the setpoints flown.
-
-    Setpoints become model units, ``r = (setpoint - trim) / per_model_unit``
-    per controller input; ``design.prediction.sampled_loop_outputs`` runs the
-    sampled loop by a prefix scan (plant and controller from trim, zero state, one row per
-    tick at the controller's rate, no limits); its outputs go back to
-    engineering units, ``trim + per_model_unit * y``.
-    """
-    from design.prediction import sampled_loop_outputs
-
-    names = [signal.name for signal in controller.inputs]
-    if names != ["airspeed", "pitch"]:
-        raise LogError(f"the controller's inputs are {names}; the view predicts ['airspeed', 'pitch']")
-    trim = np.array([signal.trim for signal in controller.inputs], dtype=np.float64)
-    scale = np.array([signal.per_model_unit for signal in controller.inputs], dtype=np.float64)
-
-    def predict(
-        flight_time_s: np.ndarray, airspeed_m_s: np.ndarray, pitch_rad: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray]:
-        del flight_time_s  # one row per tick: the sampled loop's own clock
-        setpoints = np.column_stack([airspeed_m_s, pitch_rad])
-        outputs = trim + scale * sampled_loop_outputs(controller, (setpoints - trim) / scale)
-        return outputs[:, 0], outputs[:, 1]
-
-    return predict
-
-
-def _run_records(run: Run, topics: list[str]) -> Iterable[tuple[str, int, Mapping[str, Any]]]:
-    """``(topic, mono_ns, payload)`` of a run's messages in log-time order.
-
-    ``mono_ns = log_time - wall_ns0 + mono_ns0`` (``logs/recorder.py``). A run
-    without its clock metadata takes the offset from its first tick record
-    (stamped at its ``tick_mono_ns`` or just after) and skips the records
-    logged before that one.
-    """
-    clock = run.run_clock
-    offset: int | None = None if clock is None else clock[0] - clock[1]
-    for message in run.iter_messages(topics):
-        payload = message.payload
-        if offset is None:
-            if message.topic not in _TICK_TOPICS or not isinstance(payload, Mapping) or "tick_mono_ns" not in payload:
-                continue
-            offset = message.log_time_ns - int(payload["tick_mono_ns"])
-        yield message.topic, message.log_time_ns - offset, payload

@@ -1,7 +1,7 @@
 """Where each signal of a run lives in a Rerun recording, and the default layout.
 
 The live sink (``logs/rerun_live.py``) and the log converter
-(``logs/rerun_convert.py``) both write through ``logs/rerun_convert.py``, so a
+(``logs/rerun_log.py``) both write through ``logs/rerun_convert.py``, so a
 run looks the same whether it is watched as it flies or opened afterwards
 from its MCAP file. The entity paths below are that shared vocabulary; their
 values are in the units their names carry (the units of ``logs/channels.py``).

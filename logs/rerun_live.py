@@ -47,7 +47,7 @@ if TYPE_CHECKING:
     import rerun as rr
 
     from design.controller_file import ControllerFile
-    from logs.rerun_convert import OutputLimits, Predictor
+    from logs.rerun_design import OutputLimits, Predictor
 
 MODES = ("off", "spawn", "save", "connect")
 _RAW_IN = MAVLINK_IN.topic
@@ -450,37 +450,43 @@ def open_rerun_sink(
         raise LogError(f"refusing to overwrite existing file {target.path}; choose another path or remove it")
     import rerun as rr
 
-    from logs.rerun_convert import OutputLimits, design_predictor
-    from logs.rerun_layout import default_blueprint
+    from logs.rerun_design import OutputLimits, design_predictor
 
     if controller is not None:
         limits = OutputLimits.from_controller(controller.document) if limits is None else limits
         predictor = design_predictor(controller) if predictor is None else predictor
     recording = rr.RecordingStream(APPLICATION_ID, recording_id=recording_id)
-    blueprint = default_blueprint()
-    connect: Callable[[rr.RecordingStream], object] | None = None
-    if target.mode == "save":
-        try:
-            recording.save(target.path, default_blueprint=blueprint)
-        except Exception as exc:  # noqa: BLE001 - rerun raises several kinds; report them as ours
-            raise LogError(f"cannot write the Rerun recording {target.path}: {exc}") from exc
-    elif target.mode == "spawn":
-
-        def connect(stream: rr.RecordingStream) -> None:
-            stream.connect_grpc(spawn_local_viewer(), default_blueprint=blueprint)
-
-    else:
-        url = target.url
-
-        def connect(stream: rr.RecordingStream) -> None:
-            stream.connect_grpc(url, default_blueprint=blueprint)
-
     return RerunSink(
         recording,
-        connect=connect,
+        connect=_viewer_connection(target, recording),
         limits=limits,
         predictor=predictor,
         queue_size=queue_size,
         flush_period_s=flush_period_s,
         close_timeout_s=close_timeout_s,
     )
+
+
+def _viewer_connection(target: RerunTarget, recording: rr.RecordingStream) -> Callable[[rr.RecordingStream], object] | None:
+    """How the sink's thread reaches the viewer: ``None`` for ``save`` (the file is opened here, now), else a connect."""
+    from logs.rerun_layout import default_blueprint
+
+    blueprint = default_blueprint()
+    if target.mode == "save":
+        try:
+            recording.save(target.path, default_blueprint=blueprint)
+        except Exception as exc:  # noqa: BLE001 - rerun raises several kinds; report them as ours
+            raise LogError(f"cannot write the Rerun recording {target.path}: {exc}") from exc
+        return None
+    if target.mode == "spawn":
+
+        def connect(stream: rr.RecordingStream) -> None:
+            stream.connect_grpc(spawn_local_viewer(), default_blueprint=blueprint)
+
+        return connect
+    url = target.url
+
+    def connect_url(stream: rr.RecordingStream) -> None:
+        stream.connect_grpc(url, default_blueprint=blueprint)
+
+    return connect_url

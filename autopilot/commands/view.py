@@ -1,6 +1,6 @@
 """``autopilot view``: build a Rerun recording from a run log and open or save it.
 
-The recording is built by ``logs.rerun_convert.convert_run``, the same
+The recording is built by ``logs.rerun_log.convert_run``, the same
 converter the live view (``autopilot fly --rerun``) uses, so entity paths and
 layout are the same. Without ``--save`` a local Rerun viewer is spawned
 (listening on 127.0.0.1 only), or the one already running there is used.
@@ -41,7 +41,7 @@ def run(args: argparse.Namespace) -> int:
 
 def _show(args: argparse.Namespace, run_log: object, rr: object) -> int:
     from logs.errors import LogError
-    from logs.rerun_convert import convert_run
+    from logs.rerun_log import convert_run
     from logs.rerun_layout import APPLICATION_ID, default_blueprint
     from logs.rerun_live import spawn_local_viewer
 
