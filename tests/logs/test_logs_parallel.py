@@ -1,9 +1,22 @@
-"""Decoding in forked workers (``Run.arrays_many(workers=...)``) gives what one process gives, errors included."""
+"""Decoding in forked workers (``Run.arrays_many(workers=...)``) gives what one process gives, errors included.
+
+The forked path runs only while this process has no other Python thread
+(``logs.workers.can_fork``). A test of it that finds another thread alive
+(left by an earlier test of the session) runs itself again alone, in a fresh
+pytest process, and passes only if it passes there
+(:func:`in_a_process_without_threads`): it never skips for that reason.
+"""
 
 from __future__ import annotations
 
+import functools
 import os
+import subprocess
+import sys
+import threading
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -15,13 +28,35 @@ from logs.reader import open_run
 
 ROOT = Path(__file__).resolve().parents[2]
 SAMPLE = ROOT / "tests" / "data" / "sample_run.mcap"
+#: Set in the fresh process a test re-runs itself in (it must not re-run itself again there).
+_ISOLATED = "LOGS_TEST_FORK_ISOLATED"
+
+
+def in_a_process_without_threads(test: Callable[..., None]) -> Callable[..., None]:
+    """Run ``test`` here when ``os.fork`` is safe here, else alone in a fresh pytest process, where it is."""
+
+    @functools.wraps(test)
+    def run(*args: Any, **kwargs: Any) -> None:
+        if sys.platform != "linux":
+            pytest.skip("the forked workers run on Linux only")
+        if forking.can_fork():
+            test(*args, **kwargs)
+            return
+        if os.environ.get(_ISOLATED):
+            pytest.fail(f"a fresh process has other Python threads too: {threading.enumerate()}")
+        node_id = os.environ["PYTEST_CURRENT_TEST"].rsplit(" ", 1)[0]
+        done = subprocess.run(
+            [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", node_id],
+            cwd=ROOT, env={**os.environ, _ISOLATED: "1"}, capture_output=True, text=True, timeout=300,
+        )
+        assert done.returncode == 0 and "1 passed" in done.stdout, done.stdout + done.stderr
+
+    return run
 
 
 @pytest.fixture
 def forks(monkeypatch: pytest.MonkeyPatch) -> list[tuple[int, int]]:
     """The ranges handed to forked children (the test needs the forked path, not the sequential fallback)."""
-    if not forking.can_fork():
-        pytest.skip("os.fork is not safe here (not Linux, or another Python thread is running)")
     ranges: list[tuple[int, int]] = []
     original = forking._fork_worker
 
@@ -59,6 +94,7 @@ def _assert_same(a: dict[str, dict[str, np.ndarray]], b: dict[str, dict[str, np.
 
 
 @pytest.mark.parametrize("workers", [2, 3, 5])
+@in_a_process_without_threads
 def test_forked_workers_give_the_same_arrays(forks: list[tuple[int, int]], workers: int) -> None:
     run = open_run(SAMPLE)
     alone = run.arrays_many(run.topics, workers=1)
@@ -70,6 +106,7 @@ def test_forked_workers_give_the_same_arrays(forks: list[tuple[int, int]], worke
     assert len(together[channels.SETPOINT.topic]["tick"]) == run.counts[channels.SETPOINT.topic]
 
 
+@in_a_process_without_threads
 def test_small_runs_stay_in_one_process(forks: list[tuple[int, int]]) -> None:
     run = open_run(SAMPLE)
     assert run.message_count < forking.PARALLEL_MIN_MESSAGES
@@ -77,6 +114,7 @@ def test_small_runs_stay_in_one_process(forks: list[tuple[int, int]]) -> None:
     assert not forks
 
 
+@in_a_process_without_threads
 def test_a_damaged_chunk_in_a_childs_share_raises_the_same_error(tmp_path: Path, forks: list[tuple[int, int]]) -> None:
     run = open_run(SAMPLE)
     last = run._scan.chunks[-1]
@@ -93,6 +131,7 @@ def test_a_damaged_chunk_in_a_childs_share_raises_the_same_error(tmp_path: Path,
     assert f"chunk at byte {last.offset}" in str(alone.value)
 
 
+@in_a_process_without_threads
 def test_a_damaged_chunk_in_this_processs_share_stops_the_children(tmp_path: Path, forks: list[tuple[int, int]]) -> None:
     run = open_run(SAMPLE)
     first = run._scan.chunks[0]
@@ -112,9 +151,14 @@ def test_split_evenly_covers_every_chunk_once() -> None:
         for parts in (1, 2, 3, 4):
             ranges = forking.split_evenly(n, parts)
             covered = [k for lo, hi in ranges for k in range(lo, hi)]
-            assert covered == list(range(n)) and all(hi > lo for lo, hi in ranges) or n == 0
+            assert covered == list(range(n)), (n, parts, ranges)
+            if n == 0:
+                assert ranges == [(0, 0)], ranges  # one empty share: nothing to decode, nothing forked
+            else:
+                assert len(ranges) == min(parts, n) and all(hi > lo for lo, hi in ranges), (n, parts, ranges)
 
 
+@in_a_process_without_threads
 def test_verify_in_workers_reports_the_first_damaged_chunk(tmp_path: Path, forks: list[tuple[int, int]]) -> None:
     run = open_run(SAMPLE)
     assert run.verify(workers=3) == run.verify(workers=1) == len(run._scan.chunks)

@@ -19,10 +19,11 @@ def test_the_digest_changes_when_any_source_file_changes(tmp_path: Path) -> None
     assert before == source_digest(ROOT)
     law = tmp_path / "autopilot" / "law.py"
     law.write_text(law.read_text() + "\n# one more line\n")
-    assert source_digest(tmp_path) != before
+    changed = source_digest(tmp_path)
+    assert changed != before
     (tmp_path / "hil" / "__pycache__").mkdir(exist_ok=True)
     (tmp_path / "hil" / "__pycache__" / "x.cpython-311.pyc").write_bytes(b"compiled")
-    assert source_digest(tmp_path) == source_digest(tmp_path)
+    assert source_digest(tmp_path) == changed  # compiled files are not source: the digest ignores them
 
 
 def test_every_run_log_carries_the_digest(tmp_path: Path) -> None:
