@@ -1,4 +1,4 @@
-"""The MCAP run-log writer, the recorder port of ``autopilot/recording.py`` (met structurally: no import).
+"""The MCAP run-log writer; it meets the recorder port of ``autopilot/recording.py`` structurally.
 
 The control loop calls :meth:`McapRecorder.record` / :meth:`McapRecorder.record_raw`
 from its own thread. Each call only appends ``(topic, mono_ns, payload)`` to a
