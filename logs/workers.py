@@ -32,6 +32,7 @@ _T = TypeVar("_T")
 
 
 def default_workers(messages: int) -> int:
+    """Processes to decode ``messages`` wanted messages with: one per CPU this process may use, at most ``MAX_WORKERS``; 1 for few."""
     if messages < PARALLEL_MIN_MESSAGES:
         return 1
     try:
