@@ -50,6 +50,8 @@ from logs.reader import Run
 
 #: The attachments replay builds the loop from.
 REQUIRED_ATTACHMENTS = (ATTACHMENT_CONTROLLER, ATTACHMENT_SCENARIO, ATTACHMENT_CONFIG)
+#: The ``/command`` fields replay reads: the tick's clock, and what it compares.
+_COMMAND_FIELDS = ("tick", "tick_mono_ns", "flight_time_s", "engaged", "elevator_rad", "throttle_norm")
 #: Replay waits while the recorder holds more than this fraction of its queue (it is not real time).
 _BACKPRESSURE_FRACTION = 0.5
 
@@ -156,7 +158,9 @@ def _check_replayable(run: Run) -> int:
     run.require([COMMAND.topic, MAVLINK_IN.topic], purpose="replay")
     clock = run.run_clock
     if clock is None:
-        raise LogFormatError(f"run log {run.path} has no run clock (run_clock_wall_ns/run_clock_mono_ns in its 'run' metadata)")
+        raise LogFormatError(
+            f"run log {run.path} has no run clock (run_clock_wall_ns/run_clock_mono_ns in its 'run' metadata)"
+        )
     return clock[0] - clock[1]
 
 
@@ -176,7 +180,7 @@ class _Logged:
     def read(cls, run: Run, offset_ns: int) -> _Logged:
         arrays = run.arrays_many(
             [COMMAND.topic, MAVLINK_IN.topic, MAVLINK_OUT.topic],
-            fields={COMMAND.topic: ("tick", "tick_mono_ns", "flight_time_s", "engaged", "elevator_rad", "throttle_norm")},
+            fields={COMMAND.topic: _COMMAND_FIELDS},
         )
         command = arrays[COMMAND.topic]
         first_tick_ns = int(command["tick_mono_ns"][0]) if len(command["tick"]) else 0

@@ -32,7 +32,9 @@ def sent_disturbances(run: Run) -> SentDisturbances:
         return NO_DISTURBANCES
     try:
         scenario = parse_scenario_toml(scenario_att.data.decode("utf-8"), source=f"{run.path}:{ATTACHMENT_SCENARIO}")
-        config = parse_config_toml(config_att.data.decode("utf-8"), source=f"{run.path}:{ATTACHMENT_CONFIG}", legacy=True)
+        config = parse_config_toml(
+            config_att.data.decode("utf-8"), source=f"{run.path}:{ATTACHMENT_CONFIG}", legacy=True
+        )
     except (AutopilotError, UnicodeDecodeError) as exc:
         return SentDisturbances(note=f"; no disturbances predicted (scenario or config attachment not usable: {exc})")
     if not scenario.disturbances:

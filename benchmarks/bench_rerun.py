@@ -198,8 +198,8 @@ def bench_conversion(minutes: float, folder: Path, controller_text: str) -> list
     import rerun as rr
 
     from logs.reader import open_run
-    from logs.rerun_log import convert_run
     from logs.rerun_layout import APPLICATION_ID, default_blueprint
+    from logs.rerun_log import convert_run
 
     mcap = folder / "hour.mcap"
     start = time.perf_counter()

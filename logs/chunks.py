@@ -58,7 +58,9 @@ class ChunkReader:
         except OSError as exc:
             raise LogFormatError(f"cannot read run log {self.path}: {exc}") from exc
         if len(body) != chunk.body_size:
-            raise LogFormatError(f"run log {self.path} ends inside the chunk at byte {chunk.offset} (it was cut since it was opened)")
+            raise LogFormatError(
+                f"run log {self.path} ends inside the chunk at byte {chunk.offset} (it was cut since it was opened)"
+            )
         if chunk.compression == "zstd" and self.zstd is None:
             try:
                 import zstandard
@@ -80,7 +82,9 @@ def _decompress(path: Path, chunk: Chunk, body: bytes, *, validate_crc: bool, zs
 
             data = lz4.frame.decompress(body)
         else:
-            raise LogFormatError(f"chunk at byte {chunk.offset} of {path} uses unknown compression {chunk.compression!r}")
+            raise LogFormatError(
+                f"chunk at byte {chunk.offset} of {path} uses unknown compression {chunk.compression!r}"
+            )
     except LogFormatError:
         raise
     except ImportError as exc:
@@ -89,7 +93,8 @@ def _decompress(path: Path, chunk: Chunk, body: bytes, *, validate_crc: bool, zs
         raise LogFormatError(f"chunk at byte {chunk.offset} of {path} does not decompress: {exc}") from exc
     if len(data) != chunk.uncompressed_size:
         raise LogFormatError(
-            f"chunk at byte {chunk.offset} of {path} decompresses to {len(data)} bytes, header says {chunk.uncompressed_size}"
+            f"chunk at byte {chunk.offset} of {path} decompresses to {len(data)} bytes, "
+            f"header says {chunk.uncompressed_size}"
         )
     if validate_crc and chunk.uncompressed_crc != 0 and zlib.crc32(data) != chunk.uncompressed_crc:
         raise LogFormatError(f"chunk at byte {chunk.offset} of {path} fails its CRC check (corrupt file)")

@@ -38,7 +38,13 @@ class TopicColumns:
     """
 
     def __init__(
-        self, info: ChannelInfo, wanted: list[str] | None, *, path: Path, first: bytes | None, batch_bytes: int = 4 << 20
+        self,
+        info: ChannelInfo,
+        wanted: list[str] | None,
+        *,
+        path: Path,
+        first: bytes | None,
+        batch_bytes: int = 4 << 20,
     ) -> None:
         import msgspec
 
@@ -68,7 +74,10 @@ class TopicColumns:
     def _columns_of(self, values: list[Any], name: str) -> dict[str, list[Any]]:
         prop = self.properties[name]
         if prop.get("type") == "object" and "properties" in prop:
-            return {f"{name}_{sub}": [v.get(sub) if isinstance(v, dict) else None for v in values] for sub in prop["properties"]}
+            return {
+                f"{name}_{sub}": [v.get(sub) if isinstance(v, dict) else None for v in values]
+                for sub in prop["properties"]
+            }
         return {name: values}
 
     def _prop(self, column: str) -> dict[str, Any]:
@@ -102,7 +111,9 @@ class TopicColumns:
         try:
             rows = self.decoder.decode(text)
         except (msgspec.DecodeError, msgspec.ValidationError) as exc:
-            raise LogFormatError(f"channel {self.topic!r} of {self.path} holds a message that is not a JSON object: {exc}") from exc
+            raise LogFormatError(
+                f"channel {self.topic!r} of {self.path} holds a message that is not a JSON object: {exc}"
+            ) from exc
         del text
         for name, getter in zip(self.names, self.getters):
             for column, values in self._columns_of(list(map(getter, rows)), name).items():

@@ -144,7 +144,9 @@ def scan_bytes(data: bytes | mmap.mmap, path: Path) -> Scan:
         except LogFormatError:
             raise
         except Exception as exc:  # noqa: BLE001 - any parse failure of a damaged record
-            raise LogFormatError(f"{path} has a damaged record (opcode 0x{opcode:02x}) at byte {offset}: {exc}") from exc
+            raise LogFormatError(
+                f"{path} has a damaged record (opcode 0x{opcode:02x}) at byte {offset}: {exc}"
+            ) from exc
         offset = body_offset + length
     _check_end(scan, data, path)
     return scan

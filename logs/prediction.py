@@ -70,7 +70,9 @@ def predicted_response(
     from design.prediction import sampled_loop_outputs
 
     try:
-        controller = parse_controller_document(attachment.data.decode("utf-8"), source=f"{run.path}:{ATTACHMENT_CONTROLLER}")
+        controller = parse_controller_document(
+            attachment.data.decode("utf-8"), source=f"{run.path}:{ATTACHMENT_CONTROLLER}"
+        )
     except (DesignError, UnicodeDecodeError) as exc:
         return None, f"none: the attached controller file is not usable ({exc})"
     names = [signal.name for signal in controller.inputs]
@@ -97,4 +99,5 @@ def _disturbances(controller: Any, sent: SentDisturbances, t_s: np.ndarray) -> t
         return None, sent.note
     from design.prediction import impulse_output_disturbance
 
-    return impulse_output_disturbance(controller, list(sent.impulses), t_s), ", impulse disturbances through the design's t_i/psi_i"
+    w = impulse_output_disturbance(controller, list(sent.impulses), t_s)
+    return w, ", impulse disturbances through the design's t_i/psi_i"

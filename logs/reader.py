@@ -205,7 +205,7 @@ class Run:
             )
 
     def recorder_stats(self) -> dict[str, int]:
-        """``records``, ``dropped``, ``failed`` at the end: ``run_end`` if finished, else the last ``/recorder`` message."""
+        """``records``, ``dropped``, ``failed`` at the end: ``run_end`` if finished, else the last ``/recorder``."""
         end = self.run_end
         if end is not None and "dropped" in end:
             return {k: int(end.get(k, "0")) for k in ("records", "dropped", "failed")}
@@ -310,7 +310,8 @@ class Run:
             for chunk in chunks:
                 buf = reader.data(chunk)
                 present = [(cid, e) for cid, e in chunk.index.items() if cid in builders and len(e)]
-                datas = message_slices(buf, np.concatenate([e["offset"] for _, e in present]))  # one call for every channel
+                # one call for every channel
+                datas = message_slices(buf, np.concatenate([e["offset"] for _, e in present]))
                 start = 0
                 for cid, entries in present:
                     builders[cid].add(entries["log_time"], datas[start : start + len(entries)])
@@ -327,7 +328,8 @@ class Run:
         """Messages of ``topics`` (default all) in ``log_time`` order (ties in write order), chunk by chunk."""
         wanted = {c.id: c for c in self.channels if topics is None or c.topic in set(topics)}
         chunks = sorted(self._scan.chunks, key=lambda c: (c.start_ns, c.offset))
-        heap: list[tuple[int, int, int, int, Any]] = []  # log_time, chunk, offset (write order on ties), channel, payload
+        # log_time, chunk, offset (write order on ties), channel, payload
+        heap: list[tuple[int, int, int, int, Any]] = []
         i = 0
         with self._chunks() as reader:
             while i < len(chunks) or heap:
@@ -340,7 +342,8 @@ class Run:
                         payloads: list[Any] = message_slices(buf, entries["offset"])
                         if decode and info.schema is not None:
                             payloads = self._decode(info.topic, payloads)
-                        for t, offset, payload in zip(entries["log_time"].tolist(), entries["offset"].tolist(), payloads):
+                        times, offsets = entries["log_time"].tolist(), entries["offset"].tolist()
+                        for t, offset, payload in zip(times, offsets, payloads):
                             heapq.heappush(heap, (t, i, offset, channel_id, payload))
                     i += 1
                 if not heap:
@@ -429,5 +432,6 @@ class Run:
             if schema is None and encoding == "json":
                 known = BY_TOPIC.get(topic)
                 schema = known.schema if known is not None else {"properties": {}}
-            infos.append(ChannelInfo(cid, topic, encoding, schema_name, schema, counts.get(cid, 0), first.get(cid), last.get(cid)))
+            count = counts.get(cid, 0)
+            infos.append(ChannelInfo(cid, topic, encoding, schema_name, schema, count, first.get(cid), last.get(cid)))
         return infos

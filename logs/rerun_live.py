@@ -467,8 +467,10 @@ def open_rerun_sink(
     )
 
 
-def _viewer_connection(target: RerunTarget, recording: rr.RecordingStream) -> Callable[[rr.RecordingStream], object] | None:
-    """How the sink's thread reaches the viewer: ``None`` for ``save`` (the file is opened here, now), else a connect."""
+def _viewer_connection(
+    target: RerunTarget, recording: rr.RecordingStream
+) -> Callable[[rr.RecordingStream], object] | None:
+    """How the sink's thread reaches the viewer: ``None`` for ``save`` (the file is opened now), else a connect."""
     from logs.rerun_layout import default_blueprint
 
     blueprint = default_blueprint()

@@ -32,7 +32,10 @@ _T = TypeVar("_T")
 
 
 def default_workers(messages: int) -> int:
-    """Processes to decode ``messages`` wanted messages with: one per CPU this process may use, at most ``MAX_WORKERS``; 1 for few."""
+    """Processes to decode ``messages`` wanted messages with: one per CPU usable here, at most ``MAX_WORKERS``.
+
+    One alone below ``PARALLEL_MIN_MESSAGES``.
+    """
     if messages < PARALLEL_MIN_MESSAGES:
         return 1
     try:
@@ -114,7 +117,8 @@ def _fork_worker(work: Callable[[int, int], Any], lo: int, hi: int) -> tuple[int
             stream = pickle.dumps(work(lo, hi), protocol=5, buffer_callback=buffers.append)
             raws = [b.raw() for b in buffers]
             with os.fdopen(write_fd, "wb", buffering=0) as out:
-                for part in (_SIZES.pack(len(stream), len(raws)), struct.pack(f"<{len(raws)}Q", *(r.nbytes for r in raws)), stream, *raws):
+                sizes = struct.pack(f"<{len(raws)}Q", *(r.nbytes for r in raws))
+                for part in (_SIZES.pack(len(stream), len(raws)), sizes, stream, *raws):
                     view = memoryview(part)
                     while len(view):
                         view = view[out.write(view) :]

@@ -44,6 +44,7 @@ def _show(args: argparse.Namespace, run_log: object, rr: object) -> int:
     from logs.rerun_log import convert_run
     from logs.rerun_layout import APPLICATION_ID, default_blueprint
     from logs.rerun_live import spawn_local_viewer
+    from logs.rerun_log import convert_run
 
     recording = rr.RecordingStream(APPLICATION_ID)
     blueprint = default_blueprint()

@@ -16,8 +16,8 @@ from pathlib import Path
 
 import pytest
 
-from logs.reader import open_run
 from autopilot.replay import replay_run
+from logs.reader import open_run
 
 ROOT = Path(__file__).resolve().parents[2]
 SCENARIO = ROOT / "tests" / "data" / "sample_scenario.toml"
