@@ -41,7 +41,6 @@ def run(args: argparse.Namespace) -> int:
 
 def _show(args: argparse.Namespace, run_log: object, rr: object) -> int:
     from logs.errors import LogError
-    from logs.rerun_log import convert_run
     from logs.rerun_layout import APPLICATION_ID, default_blueprint
     from logs.rerun_live import spawn_local_viewer
     from logs.rerun_log import convert_run
