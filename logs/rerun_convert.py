@@ -47,6 +47,7 @@ from logs import channels
 from logs import rerun_layout as lay
 from logs.errors import LogError
 from logs.rerun_design import OutputLimits, Predictor
+from logs.rerun_flight import CHANNELS as _TRACKED, FlightTrack, SetpointChange
 
 #: foxglove.LogLevel -> Rerun text-log level.
 _LEVELS = {
@@ -149,6 +150,7 @@ class RerunConverter:
         self._speed_m_s: float | None = None
         self._speed_time_s: float | None = None
         self._mavlink: Any = None
+        self._track = FlightTrack()
         #: Waiting records found off their schema when placed (skipped).
         self.unplaceable = 0
 
@@ -190,6 +192,8 @@ class RerunConverter:
         if topic == channels.SETPOINT.topic:
             self._scalar(lay.AIRSPEED_SETPOINT, t, p["airspeed_m_s"])
             self._scalar(lay.PITCH_SETPOINT, t, p["pitch_rad"])
+            for change in self._track.setpoint(tick, t, float(p["airspeed_m_s"]), float(p["pitch_rad"])):
+                self._add_change(change)
             if self._predictor is not None:
                 self._setpoints[0].append(t)
                 self._setpoints[1].append(float(p["airspeed_m_s"]))
@@ -197,9 +201,14 @@ class RerunConverter:
         elif topic == channels.COMMAND.topic:
             self._add_command(t, p)
         elif topic == channels.CONTROLLER_STATE.topic:
-            self._scalar(lay.AIRSPEED_MEASURED, t, p.get("measured_airspeed_m_s"))
-            self._scalar(lay.PITCH_MEASURED, t, p.get("measured_pitch_rad"))
+            airspeed, pitch = p.get("measured_airspeed_m_s"), p.get("measured_pitch_rad")
+            self._scalar(lay.AIRSPEED_MEASURED, t, airspeed)
+            self._scalar(lay.PITCH_MEASURED, t, pitch)
+            error_airspeed, error_pitch = self._track.measured(tick, t, airspeed, pitch)
+            self._scalar(lay.AIRSPEED_ERROR_SETPOINT, t, error_airspeed)
+            self._scalar(lay.PITCH_ERROR_SETPOINT, t, error_pitch)
         else:
+            self._track.timing(p["lateness_us"], p.get("telemetry_to_command_us"))
             self._scalar(lay.TIMING_LATENESS, t, p["lateness_us"])
             self._scalar(lay.TIMING_COMPUTE, t, p["compute_us"])
             self._scalar(lay.TIMING_TELEMETRY_TO_COMMAND, t, p.get("telemetry_to_command_us"))
@@ -249,9 +258,23 @@ class RerunConverter:
             self._scalar(lay.SIM_ALTITUDE, t, p.get("altitude_m"))
         else:
             name, message = p.get("name", ""), p.get("message", "")
-            self._event_t.append(t)
-            self._event_text.append(f"[{name}] {message}" if name else str(message))
-            self._event_level.append(_LEVELS.get(int(p.get("level", channels.LEVEL_INFO)), "INFO"))
+            self._event(t, f"[{name}] {message}" if name else str(message), int(p.get("level", channels.LEVEL_INFO)))
+            measured = self._track.last_measured()
+            if name == "disturbance" and measured is not None:
+                self._track.disturbances_s.append(t)
+                self._scalar(lay.AIRSPEED_MARKS, t, measured[0])
+                self._scalar(lay.PITCH_MARKS, t, measured[1])
+
+    def _event(self, t: float, text: str, level: int) -> None:
+        self._event_t.append(t)
+        self._event_text.append(text)
+        self._event_level.append(_LEVELS.get(level, "INFO"))
+
+    def _add_change(self, change: SetpointChange) -> None:
+        """A setpoint change: an event at its start and a marker at the new setpoint."""
+        self._event(change.t_s, change.text(), channels.LEVEL_INFO)
+        self._scalar(lay.AIRSPEED_MARKS if _TRACKED[change.channel][2] == lay.AIRSPEED else lay.PITCH_MARKS,
+                     change.t_s, change.r1)
 
     def _add_servo(self, t: float, frame: bytes) -> None:
         """Elevator from ``servo2_raw``: ``norm = (pwm - 1500) / 500`` over ``[min, max]`` (docs/CONTRACTS.md).
@@ -311,14 +334,14 @@ class RerunConverter:
 
     def begin(self, recording: rr.RecordingStream) -> None:
         """Log the static parts: series names and colours, the 3D frame and body."""
-        for path, name in lay.SERIES_NAMES.items():
-            limit = path in (lay.ELEVATOR_MIN, lay.ELEVATOR_MAX, lay.THROTTLE_MIN, lay.THROTTLE_MAX)
+        for path, style in lay.SERIES.items():
+            recording.log(path, rr.SeriesLines(names=style.name, colors=style.color, widths=style.width), static=True)
+        for path, style in lay.MARKERS.items():
+            marker = "cross" if path in (lay.ELEVATOR_SATURATED, lay.THROTTLE_SATURATED) else "diamond"
             recording.log(
-                path, rr.SeriesLines(names=name, colors=lay.COLORS[path], widths=1.0 if limit else 1.5), static=True
-            )
-        for path, name in lay.MARKER_NAMES.items():
-            recording.log(
-                path, rr.SeriesPoints(names=name, colors=lay.COLORS[path], markers="cross", marker_sizes=4.0), static=True
+                path,
+                rr.SeriesPoints(names=style.name, colors=style.color, markers=marker, marker_sizes=style.width),
+                static=True,
             )
         recording.log(lay.WORLD, rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
         recording.log(
@@ -343,14 +366,17 @@ class RerunConverter:
             ):
                 for t in span:
                     self._scalar(path, t, value)
+            if self._track.period_s is not None:
+                for t in span:
+                    self._scalar(lay.TIMING_DEADLINE, t, self._track.period_s * 1e6)
         self._cmd_t_min, self._cmd_t_max = math.inf, -math.inf
         rows = 0
         for path, (times, values) in self._scalars.items():
             if times:
+                column = np.asarray(values, dtype=np.float64)
+                self._track.extend(path, column)
                 recording.send_columns(
-                    path,
-                    indexes=[_time_column(times)],
-                    columns=rr.Scalars.columns(scalars=np.asarray(values, dtype=np.float64)),
+                    path, indexes=[_time_column(times)], columns=rr.Scalars.columns(scalars=column)
                 )
                 rows += len(times)
                 times.clear()
@@ -380,23 +406,40 @@ class RerunConverter:
         return rows
 
     def finish(self, recording: rr.RecordingStream) -> int:
-        """Place every waiting record, add the design prediction, send; returns rows sent."""
+        """Place every waiting record, close open setpoint changes, add the design prediction,
+        the tracking error against it and the step metrics; send; returns rows sent."""
         self._resolve_pending(before_mono_ns=None)
+        for change in self._track.end():
+            self._add_change(change)
         times, airspeed, pitch = self._setpoints
+        predicted = None
+        rows = 0
         if self._predictor is not None and times:
             t = np.asarray(times)
-            airspeed_pred, pitch_pred = self._predictor(t, np.asarray(airspeed), np.asarray(pitch))
-            recording.send_columns(
-                lay.AIRSPEED_PREDICTED,
-                indexes=[_time_column(t)],
-                columns=rr.Scalars.columns(scalars=np.asarray(airspeed_pred, dtype=np.float64)),
-            )
-            recording.send_columns(
-                lay.PITCH_PREDICTED,
-                indexes=[_time_column(t)],
-                columns=rr.Scalars.columns(scalars=np.asarray(pitch_pred, dtype=np.float64)),
-            )
-        return self.send(recording)
+            predicted = tuple(np.asarray(v, dtype=np.float64) for v in self._predictor(t, np.asarray(airspeed), np.asarray(pitch)))
+            error_t, errors = self._track.flown_minus_predicted(predicted)
+            for path, at, values in (
+                (lay.AIRSPEED_PREDICTED, t, predicted[0]),
+                (lay.PITCH_PREDICTED, t, predicted[1]),
+                (lay.AIRSPEED_ERROR_PREDICTED, error_t, errors[0]),
+                (lay.PITCH_ERROR_PREDICTED, error_t, errors[1]),
+            ):
+                self._track.extend(path, values)
+                recording.send_columns(path, indexes=[_time_column(at)], columns=rr.Scalars.columns(scalars=values))
+                rows += len(values)
+        if self._last_tick >= 0:
+            summary = self._track.summary_markdown(predicted)  # type: ignore[arg-type]
+            recording.log(lay.SUMMARY, rr.TextDocument(summary, media_type=rr.MediaType.MARKDOWN), static=True)
+        return rows + self.send(recording)
+
+    def finished_flight(self) -> lay.FinishedFlight:
+        """The scales and notes the layout of the finished flight opens on (after :meth:`finish`)."""
+        return self._track.finished(self._limits)
+
+    def send_layout(self, recording: rr.RecordingStream) -> None:
+        """Send the finished flight's layout (whole flight, scaled panels) as the default and active one."""
+        blueprint = lay.default_blueprint(finished=self.finished_flight())
+        recording.send_blueprint(blueprint, make_active=True, make_default=True)
 
 
 def _time_column(times_s: Iterable[float] | np.ndarray) -> rr.TimeColumn:

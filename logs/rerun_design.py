@@ -29,15 +29,18 @@ Predictor = Callable[[np.ndarray, np.ndarray, np.ndarray], tuple[np.ndarray, np.
 
 @dataclass(frozen=True)
 class OutputLimits:
-    """Actuator position limits to draw, in the command's units.
+    """Actuator position limits to draw, in the command's units, and the rate limits to name.
 
-    Elevator in rad (positive trailing edge down), throttle ``0..1``.
+    Elevator in rad (positive trailing edge down), throttle ``0..1``; rate
+    limits per second (``None``: not known).
     """
 
     elevator_min_rad: float
     elevator_max_rad: float
     throttle_min_norm: float
     throttle_max_norm: float
+    elevator_rate_per_s: float | None = None
+    throttle_rate_per_s: float | None = None
 
     def __post_init__(self) -> None:
         for name, low, high in (
@@ -58,6 +61,8 @@ class OutputLimits:
                 elevator_max_rad=float(elevator["max"]),
                 throttle_min_norm=float(throttle["min"]),
                 throttle_max_norm=float(throttle["max"]),
+                elevator_rate_per_s=_optional_float(elevator.get("rate_limit_per_s")),
+                throttle_rate_per_s=_optional_float(throttle.get("rate_limit_per_s")),
             )
         except (KeyError, TypeError, ValueError) as exc:
             raise LogError(
@@ -65,6 +70,9 @@ class OutputLimits:
                 "expected entries named 'elevator' and 'throttle' with numeric 'min' and 'max'"
             ) from exc
 
+
+def _optional_float(value: Any) -> float | None:
+    return None if value is None else float(value)
 
 
 def design_predictor(controller: ControllerFile) -> Predictor:

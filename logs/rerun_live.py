@@ -254,6 +254,7 @@ class RerunSink:
         if self._failed:
             return
         self._send(self._converter.finish)
+        self._send(self._converter.send_layout)
         try:
             self._recording.flush(timeout_sec=self._close_timeout_s)
             self._recording.disconnect()
@@ -470,13 +471,18 @@ def open_rerun_sink(
 def _viewer_connection(
     target: RerunTarget, recording: rr.RecordingStream
 ) -> Callable[[rr.RecordingStream], object] | None:
-    """How the sink's thread reaches the viewer: ``None`` for ``save`` (the file is opened now), else a connect."""
+    """How the sink's thread reaches the viewer: ``None`` for ``save`` (the file is opened now), else a connect.
+
+    A viewer gets the live layout (following the newest tick) now; at the end
+    the sink sends the finished flight's layout. A saved file gets only the
+    finished one: it is opened after the flight.
+    """
     from logs.rerun_layout import default_blueprint
 
     blueprint = default_blueprint()
     if target.mode == "save":
         try:
-            recording.save(target.path, default_blueprint=blueprint)
+            recording.save(target.path)
         except Exception as exc:  # noqa: BLE001 - rerun raises several kinds; report them as ours
             raise LogError(f"cannot write the Rerun recording {target.path}: {exc}") from exc
         return None

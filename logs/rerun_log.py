@@ -51,6 +51,7 @@ def convert_records(
         if count % batch_records == 0:
             rows += converter.send(recording)
     rows += converter.finish(recording)
+    converter.send_layout(recording)
     return rows, skipped + converter.unplaceable
 
 

@@ -41,17 +41,16 @@ def run(args: argparse.Namespace) -> int:
 
 def _show(args: argparse.Namespace, run_log: object, rr: object) -> int:
     from logs.errors import LogError
-    from logs.rerun_layout import APPLICATION_ID, default_blueprint
+    from logs.rerun_layout import APPLICATION_ID
     from logs.rerun_live import spawn_local_viewer
     from logs.rerun_log import convert_run
 
     recording = rr.RecordingStream(APPLICATION_ID)
-    blueprint = default_blueprint()
     try:
         if args.save is not None:
-            recording.save(args.save, default_blueprint=blueprint)
+            recording.save(args.save)  # the layout is sent when the conversion ends (whole flight, scaled)
         else:
-            recording.connect_grpc(spawn_local_viewer(), default_blueprint=blueprint)
+            recording.connect_grpc(spawn_local_viewer())
     except Exception as exc:  # noqa: BLE001 - rerun raises several kinds; report them as ours
         target = args.save if args.save is not None else "a Rerun viewer"
         raise LogError(f"cannot open {target} for the recording: {exc}") from exc
