@@ -63,7 +63,7 @@ FIELDS: dict[str, tuple[str, ...]] = {
     SETPOINT.topic: (*_TICK, *(f for _, f, _, _ in CHANNELS)),
     CONTROLLER_STATE.topic: (*_TICK, *(m for _, _, m, _ in CHANNELS)),
     COMMAND.topic: (*_TICK, "engaged", *(x for a in ACTUATORS for x in a[1:4])),
-    LOOP_TIMING.topic: (*TIMING_FIELDS, "overruns", "early"),
+    LOOP_TIMING.topic: (*_TICK, *TIMING_FIELDS, "overruns", "early"),
     EVENTS.topic: ("name", "level", "message"),
 }
 PERCENTILES = (50.0, 90.0, 99.0, 99.9, 100.0)

@@ -131,9 +131,8 @@ class RerunConverter:
         self._predictor = predictor
         self._anchor_window = anchor_window
         self._scalars: dict[str, tuple[list[float], list[float]]] = {}
-        self._event_t: list[float] = []
-        self._event_text: list[str] = []
-        self._event_level: list[str] = []
+        #: entity -> (flight times, texts, levels) of text-log rows not sent yet.
+        self._texts: dict[str, tuple[list[float], list[str], list[str]]] = {lay.EVENTS: ([], [], []), lay.SETPOINT_EVENTS: ([], [], [])}
         self._pose_t: list[float] = []
         self._pose_xyz: list[tuple[float, float, float]] = []
         self._pose_pitch: list[float] = []
@@ -265,14 +264,15 @@ class RerunConverter:
                 self._scalar(lay.AIRSPEED_MARKS, t, measured[0])
                 self._scalar(lay.PITCH_MARKS, t, measured[1])
 
-    def _event(self, t: float, text: str, level: int) -> None:
-        self._event_t.append(t)
-        self._event_text.append(text)
-        self._event_level.append(_LEVELS.get(level, "INFO"))
+    def _event(self, t: float, text: str, level: int, *, entity: str = lay.EVENTS) -> None:
+        times, texts, levels = self._texts[entity]
+        times.append(t)
+        texts.append(text)
+        levels.append(_LEVELS.get(level, "INFO"))
 
     def _add_change(self, change: SetpointChange) -> None:
         """A setpoint change: an event at its start and a marker at the new setpoint."""
-        self._event(change.t_s, change.text(), channels.LEVEL_INFO)
+        self._event(change.t_s, change.text(), channels.LEVEL_INFO, entity=lay.SETPOINT_EVENTS)
         self._scalar(lay.AIRSPEED_MARKS if _TRACKED[change.channel][2] == lay.AIRSPEED else lay.PITCH_MARKS,
                      change.t_s, change.r1)
 
@@ -383,14 +383,13 @@ class RerunConverter:
                 values.clear()
                 if pause is not None:
                     pause()
-        if self._event_t:
-            recording.send_columns(
-                lay.EVENTS,
-                indexes=[_time_column(self._event_t)],
-                columns=rr.TextLog.columns(text=self._event_text, level=self._event_level),
-            )
-            rows += len(self._event_t)
-            self._event_t, self._event_text, self._event_level = [], [], []
+        for entity, (times, texts, levels) in self._texts.items():
+            if times:
+                recording.send_columns(
+                    entity, indexes=[_time_column(times)], columns=rr.TextLog.columns(text=texts, level=levels)
+                )
+                rows += len(times)
+                self._texts[entity] = ([], [], [])
         if self._pose_t:
             xyz = np.asarray(self._pose_xyz, dtype=np.float64)
             half = 0.5 * np.asarray(self._pose_pitch, dtype=np.float64)

@@ -97,6 +97,8 @@ TIMING_OVERRUNS = "timing/overruns"
 #: Engage, setpoint changes, disturbances, failsafe, rejected input, errors:
 #: a text log on the flight-time axis.
 EVENTS = "events"
+#: Setpoint changes, in the same table (a child of :data:`EVENTS`), apart from the logged events.
+SETPOINT_EVENTS = f"{EVENTS}/setpoint"
 #: The step metrics, measured | design-predicted, as a markdown document (finished runs).
 SUMMARY = "summary"
 
@@ -151,9 +153,9 @@ SERIES: dict[str, Style] = {
     THROTTLE_MIN: Style("min", _LIMIT, 1.0),
     THROTTLE_REQUESTED: Style("requested", _REQUESTED, 1.5),
     THROTTLE_ACTUAL: Style("vehicle (HUD)", _TRUE, 1.0),
-    TIMING_COMPUTE: Style("compute", _PREDICTED, 1.5),
+    TIMING_COMPUTE: Style("compute", _PREDICTED, 3.5),
     TIMING_DEADLINE: Style("tick period", _LIMIT, 1.0),
-    TIMING_LATENESS: Style("wake lateness", _MEASURED, 3.0),
+    TIMING_LATENESS: Style("wake lateness", _MEASURED, 2.5),
     TIMING_TELEMETRY_TO_COMMAND: Style("telemetry→command", _REQUESTED, 1.0),
     TIMING_OVERRUNS: Style("ticks missed", _LIMIT, 1.5),
     SIM_ALTITUDE: Style("altitude (sim)", _TRUE, 1.5),

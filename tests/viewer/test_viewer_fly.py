@@ -16,7 +16,7 @@ from logs import rerun_layout as lay
 from logs.reader import open_run
 
 TIME_ATOL_S = 2e-9
-LIMIT_ENTITIES = {lay.ELEVATOR_MIN, lay.ELEVATOR_MAX, lay.THROTTLE_MIN, lay.THROTTLE_MAX}
+LIMIT_ENTITIES = {lay.ELEVATOR_MIN, lay.ELEVATOR_MAX, lay.THROTTLE_MIN, lay.THROTTLE_MAX, lay.TIMING_DEADLINE}
 
 
 @pytest.fixture(scope="module")

@@ -187,7 +187,7 @@ def test_live_and_converted_recordings_agree(live, converted):
     assert set(live) == set(converted)
     for entity, components in live.items():
         assert set(components) == set(converted[entity]), entity
-        if entity in (lay.ELEVATOR_MIN, lay.ELEVATOR_MAX, lay.THROTTLE_MIN, lay.THROTTLE_MAX):
+        if entity in (lay.ELEVATOR_MIN, lay.ELEVATOR_MAX, lay.THROTTLE_MIN, lay.THROTTLE_MAX, lay.TIMING_DEADLINE):
             continue  # drawn at each batch's first and last command: batches differ, values do not
         for name, (times, values) in components.items():
             other_times, other_values = converted[entity][name]
