@@ -60,17 +60,22 @@ def plot_run(
     except ImportError as exc:
         raise LogError("--plot needs matplotlib: pip install 'hil-autopilot[plot]'") from exc
     context = context or PlotContext(limits={}, period_s=None)
-    fig, axes = plt.subplots(4, 2, sharex=True, figsize=(14, 11))
+    fig = plt.figure(figsize=(14, 11))
+    grid = fig.add_gridspec(4, 2)
+    first = fig.add_subplot(grid[0, 0])
+    axes = np.array(
+        [[first if (r, c) == (0, 0) else fig.add_subplot(grid[r, c], sharex=first) for c in range(2)] for r in range(3)]
+    )
+    timing = fig.add_subplot(grid[3, :], sharex=first)
     _tracking(axes, arrays, predicted)
     _actuators(axes[2], arrays[COMMAND.topic], context)
-    _timing(fig, axes[3], arrays.get(LOOP_TIMING.topic), context)
-    for ax in axes.flat:
-        if ax.get_visible():
-            for t in context.steps_s:
-                ax.axvline(t, color=_SETPOINT, ls=":", lw=1)
-            for t in context.disturbances_s:
-                ax.axvline(t, color=_LIMIT, ls=":", lw=1)
-            ax.grid(True, alpha=0.3)
+    _timing(timing, arrays.get(LOOP_TIMING.topic), context)
+    for ax in (*axes.flat, timing):
+        for t in context.steps_s:
+            ax.axvline(t, color=_SETPOINT, ls=":", lw=1)
+        for t in context.disturbances_s:
+            ax.axvline(t, color=_LIMIT, ls=":", lw=1)
+        ax.grid(True, alpha=0.3)
     if title:
         fig.suptitle(title)
     fig.tight_layout()
@@ -125,7 +130,7 @@ def _actuators(axes: Any, command: Mapping[str, np.ndarray], context: PlotContex
             shown = [v for v in limits if low - 0.15 * span <= v <= high + 0.35 * span]
             for value in shown:
                 ax.axhline(value, color=_LIMIT, lw=1, ls="--")
-            ax.set_title(f"{name}: limits {limits[0]:g} … {limits[1]:g} {unit}"
+            ax.set_title(f"{name}: limits {limits[0]:g} … {limits[1]:g}{'' if unit == '1' else ' ' + unit}"
                          + ("" if len(shown) == 2 else " (off this scale)"), fontsize="small")
         ax.set_ylabel(f"{name} [{'0..1' if unit == '1' else unit}]")
         if unit == "rad":
@@ -133,19 +138,16 @@ def _actuators(axes: Any, command: Mapping[str, np.ndarray], context: PlotContex
         ax.legend(loc="best", fontsize="small")
 
 
-def _timing(fig: Any, axes: Any, timing: Mapping[str, np.ndarray] | None, context: PlotContext) -> None:
+def _timing(left: Any, timing: Mapping[str, np.ndarray] | None, context: PlotContext) -> None:
     """Row 3, both columns: wake lateness and telemetry to command against the tick period."""
-    left, right = axes
-    right.set_visible(False)
-    left.set_position(left.get_position().union([left.get_position(), right.get_position()]))
     if timing is None or "flight_time_s" not in timing:
         left.text(0.5, 0.5, "loop timing not recorded", ha="center", transform=left.transAxes)
         return
     t = timing["flight_time_s"]
     samples = [timing[f] for f in ("lateness_us", "telemetry_to_command_us") if f in timing]
-    left.plot(t, timing["lateness_us"], color=_MEASURED, lw=1.4, label="wake lateness")
+    left.plot(t, timing["lateness_us"], color=_MEASURED, lw=2.0, label="wake lateness")
     if "telemetry_to_command_us" in timing:
-        left.plot(t, timing["telemetry_to_command_us"], color=_REQUESTED, lw=0.8, label="telemetry → command")
+        left.plot(t, timing["telemetry_to_command_us"], color=_REQUESTED, lw=0.6, label="telemetry → command")
     top = float(np.nanpercentile(np.concatenate(samples), 99.0)) if samples else 1.0
     if context.period_s is not None:
         period_us = context.period_s * 1e6
@@ -158,7 +160,6 @@ def _timing(fig: Any, axes: Any, timing: Mapping[str, np.ndarray] | None, contex
     left.set_ylabel("loop timing [µs]")
     left.set_xlabel("flight time [s]")
     left.legend(loc="upper right", fontsize="small")
-    del fig
 
 
 def context_from_run(
