@@ -121,7 +121,9 @@ def _actuators(axes: Any, command: Mapping[str, np.ndarray], context: PlotContex
         ax.plot(t, command[unlimited], color=_REQUESTED, lw=1, label="requested (before limits)")
         held = np.asarray(command[saturated], dtype=bool)
         if held.any():
-            ax.plot(t[held], command[field][held], "x", color=_LIMIT, ms=4, label=f"held by a limit ({held.sum()} ticks)")
+            ax.plot(
+                t[held], command[field][held], "x", color=_LIMIT, ms=4, label=f"held by a limit ({held.sum()} ticks)"
+            )
         low, high = (float(flown.min()), float(flown.max())) if flown.size else (0.0, 1.0)
         span = max(high - low, 1e-3)
         ax.set_ylim(low - 0.15 * span, high + 0.35 * span)
@@ -130,8 +132,11 @@ def _actuators(axes: Any, command: Mapping[str, np.ndarray], context: PlotContex
             shown = [v for v in limits if low - 0.15 * span <= v <= high + 0.35 * span]
             for value in shown:
                 ax.axhline(value, color=_LIMIT, lw=1, ls="--")
-            ax.set_title(f"{name}: limits {limits[0]:g} … {limits[1]:g}{'' if unit == '1' else ' ' + unit}"
-                         + ("" if len(shown) == 2 else " (off this scale)"), fontsize="small")
+            ax.set_title(
+                f"{name}: limits {limits[0]:g} … {limits[1]:g}{'' if unit == '1' else ' ' + unit}"
+                + ("" if len(shown) == 2 else " (off this scale)"),
+                fontsize="small",
+            )
         ax.set_ylabel(f"{name} [{'0..1' if unit == '1' else unit}]")
         if unit == "rad":
             ax.secondary_yaxis("right", functions=(np.degrees, np.radians)).set_ylabel(f"{name} [deg]")
@@ -156,7 +161,9 @@ def _timing(left: Any, timing: Mapping[str, np.ndarray] | None, context: PlotCon
     peak = float(np.nanmax(np.concatenate(samples))) if samples else 0.0
     left.set_ylim(0.0, 1.15 * top)
     if peak > 1.15 * top:
-        left.set_title(f"loop timing: max {peak:.0f} µs off this scale (scaled to p99 and the period)", fontsize="small")
+        left.set_title(
+            f"loop timing: max {peak:.0f} µs off this scale (scaled to p99 and the period)", fontsize="small"
+        )
     left.set_ylabel("loop timing [µs]")
     left.set_xlabel("flight time [s]")
     left.legend(loc="upper right", fontsize="small")

@@ -47,7 +47,8 @@ from logs import channels
 from logs import rerun_layout as lay
 from logs.errors import LogError
 from logs.rerun_design import OutputLimits, Predictor
-from logs.rerun_flight import CHANNELS as _TRACKED, FlightTrack, SetpointChange
+from logs.rerun_flight import CHANNELS as _TRACKED
+from logs.rerun_flight import FlightTrack, SetpointChange
 
 #: foxglove.LogLevel -> Rerun text-log level.
 _LEVELS = {
@@ -132,7 +133,10 @@ class RerunConverter:
         self._anchor_window = anchor_window
         self._scalars: dict[str, tuple[list[float], list[float]]] = {}
         #: entity -> (flight times, texts, levels) of text-log rows not sent yet.
-        self._texts: dict[str, tuple[list[float], list[str], list[str]]] = {lay.EVENTS: ([], [], []), lay.SETPOINT_EVENTS: ([], [], [])}
+        self._texts: dict[str, tuple[list[float], list[str], list[str]]] = {
+            lay.EVENTS: ([], [], []),
+            lay.SETPOINT_EVENTS: ([], [], []),
+        }
         self._pose_t: list[float] = []
         self._pose_xyz: list[tuple[float, float, float]] = []
         self._pose_pitch: list[float] = []
@@ -415,7 +419,8 @@ class RerunConverter:
         rows = 0
         if self._predictor is not None and times:
             t = np.asarray(times)
-            predicted = tuple(np.asarray(v, dtype=np.float64) for v in self._predictor(t, np.asarray(airspeed), np.asarray(pitch)))
+            outputs = self._predictor(t, np.asarray(airspeed), np.asarray(pitch))
+            predicted = tuple(np.asarray(v, dtype=np.float64) for v in outputs)
             error_t, errors = self._track.flown_minus_predicted(predicted)
             for path, at, values in (
                 (lay.AIRSPEED_PREDICTED, t, predicted[0]),

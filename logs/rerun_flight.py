@@ -190,7 +190,9 @@ class FlightTrack:
                     ("steady_state_error", ".2e"),
                 )
             ]
-            rows.append(f"| {name} | {change.t_s:.2f} | {change.r0:.4g} → {change.r1:.4g} {unit} | " + " | ".join(cells) + " |")
+            rows.append(
+                f"| {name} | {change.t_s:.2f} | {change.r0:.4g} → {change.r1:.4g} {unit} | " + " | ".join(cells) + " |"
+            )
         if not self.changes:
             rows.append("| (no setpoint changes) | | | | | | |")
         rows.append("")
@@ -210,10 +212,16 @@ class FlightTrack:
                 low, high = self._data_span(RANGE_MEMBERS[origin])
                 notes[origin] = f"{low:.4f}…{high:.4f} rad = {math.degrees(low):.2f}…{math.degrees(high):.2f}°"
         if limits is not None:
-            notes[lay.ELEVATOR] = _limit_note(notes.get(lay.ELEVATOR), limits.elevator_min_rad, limits.elevator_max_rad,
-                                              limits.elevator_rate_per_s, "rad")
-            notes[lay.THROTTLE] = _limit_note(None, limits.throttle_min_norm, limits.throttle_max_norm,
-                                              limits.throttle_rate_per_s, "")
+            notes[lay.ELEVATOR] = _limit_note(
+                notes.get(lay.ELEVATOR),
+                limits.elevator_min_rad,
+                limits.elevator_max_rad,
+                limits.elevator_rate_per_s,
+                "rad",
+            )
+            notes[lay.THROTTLE] = _limit_note(
+                None, limits.throttle_min_norm, limits.throttle_max_norm, limits.throttle_rate_per_s, ""
+            )
         timing = self._timing_range()
         if timing is not None:
             ranges[lay.TIMING], notes[lay.TIMING] = timing

@@ -244,22 +244,11 @@ def default_blueprint(*, finished: FinishedFlight | None = None) -> Any:
     legends are), each panel scaled to ``finished.ranges``.
     """
     import rerun.blueprint as rrb
-    from rerun.blueprint.encodings import TextLogColumn
 
     def series(origin: str) -> Any:
         return _time_series_view(rrb, origin, finished)
 
-    events = rrb.TextLogView(
-        origin=EVENTS,
-        name="Events",
-        columns=rrb.TextLogColumns(
-            text_log_columns=[
-                TextLogColumn("LogLevel", visible=True),
-                TextLogColumn("EntityPath", visible=False),
-                TextLogColumn("Body", visible=True),
-            ]
-        ),
-    )
+    events = _events_view(rrb)
     bottom_right: Any = events
     if finished is not None:
         summary = rrb.TextDocumentView(origin=SUMMARY, name="Steps: measured | predicted")
@@ -276,7 +265,30 @@ def default_blueprint(*, finished: FinishedFlight | None = None) -> Any:
         grid_columns=2,
         name="Did it fly as designed",
     )
-    more = rrb.Horizontal(
+    return rrb.Blueprint(
+        rrb.Tabs(main, _second_tab(rrb), active_tab=0),
+        rrb.BlueprintPanel(state="collapsed"),
+        rrb.SelectionPanel(state="collapsed"),
+        rrb.TimePanel(state="collapsed", timeline=TIMELINE),
+        collapse_panels=False,
+    )
+
+
+def _events_view(rrb: Any) -> Any:
+    """The event table: flight time, level and the whole body (the entity path column is hidden)."""
+    from rerun.blueprint.encodings import TextLogColumn
+
+    columns = [
+        TextLogColumn("LogLevel", visible=True),
+        TextLogColumn("EntityPath", visible=False),
+        TextLogColumn("Body", visible=True),
+    ]
+    return rrb.TextLogView(origin=EVENTS, name="Events", columns=rrb.TextLogColumns(text_log_columns=columns))
+
+
+def _second_tab(rrb: Any) -> Any:
+    """What is not in the default tab: the 3D aircraft, missed ticks, the simulator's altitude and pitch rate."""
+    return rrb.Horizontal(
         rrb.Spatial3DView(origin=WORLD, name="Aircraft", eye_controls=rrb.EyeControls3D(tracking_entity=AIRCRAFT)),
         rrb.Vertical(
             rrb.TimeSeriesView(origin=TIMING_OVERRUNS, name="Ticks missed"),
@@ -284,13 +296,6 @@ def default_blueprint(*, finished: FinishedFlight | None = None) -> Any:
             rrb.TimeSeriesView(origin=SIM_PITCH_RATE, name="Pitch rate, simulator (rad/s)"),
         ),
         name="Aircraft and simulator",
-    )
-    return rrb.Blueprint(
-        rrb.Tabs(main, more, active_tab=0),
-        rrb.BlueprintPanel(state="collapsed"),
-        rrb.SelectionPanel(state="collapsed"),
-        rrb.TimePanel(state="collapsed", timeline=TIMELINE),
-        collapse_panels=False,
     )
 
 

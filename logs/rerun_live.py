@@ -154,27 +154,27 @@ class RerunSink:
     """
 
     __slots__ = (
-        "_recording",
+        "_bad_records",
+        "_close_timeout_s",
+        "_closed",
         "_connect",
         "_converter",
+        "_dropped",
+        "_failed",
+        "_flush_period_s",
         "_is_servo",
         "_queue",
         "_queue_size",
-        "_flush_period_s",
-        "_close_timeout_s",
-        "_wake",
-        "_stop",
-        "_thread",
-        "_records",
-        "_dropped",
-        "_undelivered",
         "_raw_ignored",
         "_raw_skipped",
-        "_bad_records",
+        "_recording",
+        "_records",
         "_send_errors",
-        "_failed",
+        "_stop",
+        "_thread",
+        "_undelivered",
+        "_wake",
         "_warned",
-        "_closed",
     )
 
     def __init__(
@@ -373,7 +373,7 @@ def spawn_local_viewer(*, port: int = VIEWER_PORT, executable: str | Path | None
         if found is None:
             raise FileNotFoundError("no 'rerun' viewer executable beside Python or on PATH (pip install rerun-sdk)")
         executable = found
-    subprocess.Popen(  # noqa: S603 - fixed argument list
+    subprocess.Popen(
         viewer_command(executable, port=port),
         stdin=subprocess.DEVNULL,
         stdout=subprocess.DEVNULL,
@@ -483,7 +483,7 @@ def _viewer_connection(
     if target.mode == "save":
         try:
             recording.save(target.path)
-        except Exception as exc:  # noqa: BLE001 - rerun raises several kinds; report them as ours
+        except Exception as exc:
             raise LogError(f"cannot write the Rerun recording {target.path}: {exc}") from exc
         return None
     if target.mode == "spawn":

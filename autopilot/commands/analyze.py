@@ -24,7 +24,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--plot",
         metavar="FILE.png",
-        help="draw tracking, errors, actuators against their limits and loop timing (needs matplotlib; never overwritten)",
+        help="draw tracking, errors, actuators against their limits and loop timing "
+        "(needs matplotlib; never overwritten)",
     )
     parser.add_argument("--force", action="store_true", help="let --plot overwrite an existing file")
 
@@ -51,7 +52,8 @@ def run(args: argparse.Namespace) -> int:
             from logs.plot import context_from_run, plot_run, plot_title
             from logs.summary import controller_sha256, run_info
 
-            controller = run_log.attachment_json(ATTACHMENT_CONTROLLER) if ATTACHMENT_CONTROLLER in run_log.attachments else None
+            attached = ATTACHMENT_CONTROLLER in run_log.attachments
+            controller = run_log.attachment_json(ATTACHMENT_CONTROLLER) if attached else None
             context = context_from_run(arrays, result, controller)
             title = plot_title(run_info(run_log), controller_sha256(run_log))
             written = plot_run(arrays, predicted, args.plot, title=title, context=context, overwrite=args.force)

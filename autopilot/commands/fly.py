@@ -229,39 +229,40 @@ def _sim_config(config: Any, aircraft_path: str) -> Any:
 
 
 class _Progress:
-    """The live status line (stderr), at most four times a second, and event lines."""
+    """The live status line (stderr), at most four times a second, fitted to the terminal's width
+    (``autopilot.status_line``), and a line per event and per setpoint change."""
 
     def __init__(self, duration_s: float, *, quiet: bool) -> None:
+        import shutil
         import time
 
+        from autopilot.status_line import setpoint_changes, status_line
+
+        self._columns = lambda: shutil.get_terminal_size().columns
+        self._status_line, self._setpoint_changes = status_line, setpoint_changes
         self._clock = time.monotonic_ns
         self._next = 0
         self._duration_s = duration_s
         self._quiet = quiet
         self._tty = sys.stderr.isatty()
+        self._setpoint: tuple[float, ...] | None = None
 
     def __call__(self, out: Any) -> None:
         if self._quiet:
             return
         prefix = "\r\033[K" if self._tty else ""
-        for message in out.messages:
+        setpoint = tuple(out.setpoint)
+        for message in (*out.messages, *self._setpoint_changes(self._setpoint, setpoint)):
             sys.stderr.write(f"{prefix}  {out.flight_time_s:7.2f} s  {message}\n")
+        self._setpoint = setpoint
         now = self._clock()
         if now < self._next or not self._tty:
             return
         self._next = now + _PROGRESS_PERIOD_NS
-        measured = out.measured
-        if measured is None:
-            state = "not engaged"
-        else:
-            state = (
-                f"airspeed {measured[0]:8.3f} m/s (sp {out.setpoint[0]:8.3f})  "
-                f"pitch {measured[1]:+.4f} rad (sp {out.setpoint[1]:+.4f})"
-            )
-        sys.stderr.write(
-            f"\r\033[K  t {out.flight_time_s:6.1f}/{self._duration_s:.0f} s  {state}  "
-            f"elev {out.command[0]:+.4f} rad  thr {out.command[1]:.3f}"
+        line = self._status_line(
+            out.flight_time_s, self._duration_s, out.measured, setpoint, out.command, columns=self._columns()
         )
+        sys.stderr.write(f"\r\033[K{line}")
         sys.stderr.flush()
 
     def done(self) -> None:

@@ -51,13 +51,13 @@ def _show(args: argparse.Namespace, run_log: object, rr: object) -> int:
             recording.save(args.save)  # the layout is sent when the conversion ends (whole flight, scaled)
         else:
             recording.connect_grpc(spawn_local_viewer())
-    except Exception as exc:  # noqa: BLE001 - rerun raises several kinds; report them as ours
+    except Exception as exc:
         target = args.save if args.save is not None else "a Rerun viewer"
         raise LogError(f"cannot open {target} for the recording: {exc}") from exc
     drawn = convert_run(run_log, recording)
     try:
         recording.flush(timeout_sec=FLUSH_TIMEOUT_S)
-    except Exception as exc:  # noqa: BLE001 - rerun raises RuntimeError when the viewer never answered
+    except Exception as exc:
         raise LogError(f"the Rerun viewer did not take the recording: {exc}; try --save OUT.rrd") from exc
     finally:
         recording.disconnect()

@@ -9,7 +9,7 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "data"))
 
-from regenerate_sample import SAMPLE  # noqa: E402
+from regenerate_sample import SAMPLE
 
 
 def test_plot_is_written_said_so_and_never_overwritten_without_force(tmp_path, capsys):

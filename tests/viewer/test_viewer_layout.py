@@ -8,6 +8,7 @@ reader; no viewer is opened.
 
 from __future__ import annotations
 
+import itertools
 from collections import defaultdict
 
 import numpy as np
@@ -57,7 +58,7 @@ def test_where_two_series_of_a_panel_coincide_the_later_one_is_thinner(rrd, orig
     constants = ("/min", "/max", "/deadline")  # limits and the tick period: lines that data cross, never hide
     paths = sorted(p for p in lay.SERIES if p.startswith(origin + "/") and not p.endswith(constants))
     widths = [static_components(rrd, p)["SeriesLines:widths"][0] for p in paths]
-    assert all(a > b for a, b in zip(widths, widths[1:])), dict(zip(paths, widths))
+    assert all(a > b for a, b in itertools.pairwise(widths)), dict(zip(paths, widths, strict=True))
 
 
 def test_every_series_reads_on_the_dark_and_the_light_theme(rrd):
@@ -105,7 +106,9 @@ def test_actuator_panels_are_scaled_to_what_the_actuator_did_not_to_its_limits(r
         low, high = props[f"view/{origin}/ScalarAxis"]["ScalarAxis:range"][0]
         flown = np.concatenate([command[f] for f in fields])
         assert low <= flown.min() and flown.max() <= high, origin
-        assert high - low < 1.5 * (flown.max() - flown.min()) + 0.05, f"{origin} range ({low}, {high}) flattens the data"
+        assert high - low < 1.5 * (flown.max() - flown.min()) + 0.05, (
+            f"{origin} range ({low}, {high}) flattens the data"
+        )
         name = props[f"view/{origin}"]["ViewBlueprint:display_name"][0]
         assert "limits" in name and "rate" in name and "held" in name, name
 
@@ -123,7 +126,8 @@ def test_timing_panel_shows_the_tick_period_and_is_not_scaled_to_one_spike(rrd, 
 def test_events_list_every_setpoint_change_and_the_plots_mark_them(rrd):
     columns = rrd_columns(rrd)
     times, texts = columns[lay.SETPOINT_EVENTS]["TextLog:text"]
-    changes = {round(t, 6): text[0] for t, text in zip(times.tolist(), texts) if text[0].startswith("[setpoint]")}
+    pairs = zip(times.tolist(), texts, strict=True)
+    changes = {round(t, 6): text[0] for t, text in pairs if text[0].startswith("[setpoint]")}
     assert set(changes) == {1.0, 2.0}, changes
     assert "airspeed 201.0000 → 206.0000 m/s" in changes[1.0] and "step" in changes[1.0]
     assert "pitch 0.0200 → 0.1200 rad" in changes[2.0] and "°" in changes[2.0]
@@ -152,9 +156,12 @@ def test_tracking_errors_are_flown_minus_setpoint_and_flown_minus_predicted(rrd,
 
 def test_the_default_tab_holds_the_plots_events_and_step_metrics_and_folds_the_side_panels(rrd):
     props = blueprint_properties(rrd)
-    kinds = {k[len("view/"):]: v["ViewBlueprint:class_identifier"][0] for k, v in props.items()
-             if k.startswith("view/") and "ViewBlueprint:class_identifier" in v}
-    assert {o: "TimeSeries" for o in lay.PANELS}.items() <= kinds.items()
+    kinds = {
+        k[len("view/") :]: v["ViewBlueprint:class_identifier"][0]
+        for k, v in props.items()
+        if k.startswith("view/") and "ViewBlueprint:class_identifier" in v
+    }
+    assert dict.fromkeys(lay.PANELS, "TimeSeries").items() <= kinds.items()
     assert kinds[lay.EVENTS] == "TextLog" and kinds[lay.SUMMARY] == "TextDocument" and kinds[lay.WORLD] == "3D"
     for panel in ("blueprint_panel", "selection_panel", "time_panel"):
         state = props[panel].get("PanelBlueprint:state") or props[panel]["TimePanelBlueprint:state"]
