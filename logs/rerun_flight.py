@@ -43,6 +43,14 @@ RANGE_MEMBERS = {
     lay.ELEVATOR: (lay.ELEVATOR_COMMANDED, lay.ELEVATOR_REQUESTED, lay.ELEVATOR_ACTUAL),
     lay.THROTTLE: (lay.THROTTLE_COMMANDED, lay.THROTTLE_REQUESTED, lay.THROTTLE_ACTUAL),
 }
+#: The step metrics shown (``logs.analysis.step_metrics`` keys, format) and the summary's row labels.
+_SUMMARY_METRICS = (
+    ("rise_time_s", ".2f"),
+    ("overshoot_pct", ".1f"),
+    ("settling_time_s", ".2f"),
+    ("steady_state_error", ".2e"),
+)
+_SUMMARY_ROWS = ("from → to", "rise s", "overshoot %", "settle 2 % s", "ss error")
 #: Share of a panel's height kept free above the data for the legend (top left).
 LEGEND_HEADROOM = 0.1
 
@@ -162,42 +170,37 @@ class FlightTrack:
         return np.asarray(self._sp_t)[found], errors
 
     def summary_markdown(self, predicted: tuple[np.ndarray, np.ndarray] | None) -> str:
-        """The step metrics of every setpoint change, measured | predicted, as a markdown table."""
-        t = np.asarray(self._sp_t)
-        sp_tick, meas_tick = np.asarray(self._sp_tick), np.asarray(self._meas_tick)
-        k = np.clip(np.searchsorted(meas_tick, sp_tick), 0, max(len(meas_tick) - 1, 0))
-        cuts = sorted({c.t_s for c in self.changes} | set(self.disturbances_s))
-        rows = [
-            "| channel | at s | from → to | rise s | overshoot % | settle 2 % s | ss error |",
-            "| --- | ---: | --- | ---: | ---: | ---: | ---: |",
-        ]
-        for change in sorted(self.changes, key=lambda c: (c.t_s, c.channel)):
-            later = [c for c in cuts if c > change.t_s]
-            window = (t >= change.t_s) & (t < (later[0] if later else math.inf))
-            measured = step_metrics(t[window], np.asarray(self._meas[change.channel])[k][window], change.r0, change.r1)
-            pred = (
-                step_metrics(t[window], np.asarray(predicted[change.channel])[window], change.r0, change.r1)
-                if predicted is not None
-                else {}
-            )
-            name, unit, _ = CHANNELS[change.channel]
-            cells = [
-                f"{_num(measured[key], spec)} \\| {_num(pred.get(key), spec)}"
-                for key, spec in (
-                    ("rise_time_s", ".2f"),
-                    ("overshoot_pct", ".1f"),
-                    ("settling_time_s", ".2f"),
-                    ("steady_state_error", ".2e"),
-                )
-            ]
-            rows.append(
-                f"| {name} | {change.t_s:.2f} | {change.r0:.4g} → {change.r1:.4g} {unit} | " + " | ".join(cells) + " |"
-            )
-        if not self.changes:
-            rows.append("| (no setpoint changes) | | | | | | |")
+        """The step metrics of every setpoint change, measured | predicted, as a markdown table.
+
+        One column per change (they are few, the metrics many), so the table fits a narrow panel.
+        """
+        changes = sorted(self.changes, key=lambda c: (c.t_s, c.channel))
+        if not changes:
+            return "No setpoint changes in this flight."
+        columns = [self._step_column(change, predicted) for change in changes]
+        header = ["| |", *(f" {CHANNELS[c.channel][0]} at {c.t_s:.2f} s |" for c in changes)]
+        rows = ["".join(header), "| --- |" + " ---: |" * len(changes)]
+        for i, label in enumerate(_SUMMARY_ROWS):
+            rows.append(f"| {label} |" + "".join(f" {column[i]} |" for column in columns))
         rows.append("")
         rows.append("Each cell: measured \\| design-predicted (no actuator lags or limits in the prediction).")
         return "\n".join(rows)
+
+    def _step_column(self, change: SetpointChange, predicted: tuple[np.ndarray, np.ndarray] | None) -> list[str]:
+        t = np.asarray(self._sp_t)
+        sp_tick, meas_tick = np.asarray(self._sp_tick), np.asarray(self._meas_tick)
+        k = np.clip(np.searchsorted(meas_tick, sp_tick), 0, max(len(meas_tick) - 1, 0))
+        later = [c for c in sorted({c.t_s for c in self.changes} | set(self.disturbances_s)) if c > change.t_s]
+        window = (t >= change.t_s) & (t < (later[0] if later else math.inf))
+        measured = step_metrics(t[window], np.asarray(self._meas[change.channel])[k][window], change.r0, change.r1)
+        pred = {}
+        if predicted is not None:
+            pred = step_metrics(t[window], np.asarray(predicted[change.channel])[window], change.r0, change.r1)
+        unit = CHANNELS[change.channel][1]
+        cells = [f"{change.r0:.4g} → {change.r1:.4g} {unit}"]
+        for key, spec in _SUMMARY_METRICS:
+            cells.append(f"{_num(measured[key], spec)} \\| {_num(pred.get(key), spec)}")
+        return cells
 
     def finished(self, limits: OutputLimits | None) -> lay.FinishedFlight:
         """The y ranges and title notes a finished recording opens on."""
