@@ -50,7 +50,7 @@ _SUMMARY_METRICS = (
     ("settling_time_s", ".2f"),
     ("steady_state_error", ".2e"),
 )
-_SUMMARY_ROWS = ("from → to", "rise s", "overshoot %", "settle 2 % s", "ss error")
+_SUMMARY_ROWS = ("step", "rise s", "overshoot %", "settle 2% s", "ss error")
 #: Share of a panel's height kept free above the data for the legend (top left).
 LEGEND_HEADROOM = 0.1
 
@@ -178,12 +178,12 @@ class FlightTrack:
         if not changes:
             return "No setpoint changes in this flight."
         columns = [self._step_column(change, predicted) for change in changes]
-        header = ["| |", *(f" {CHANNELS[c.channel][0]} at {c.t_s:.2f} s |" for c in changes)]
+        header = ["| |", *(f" {CHANNELS[c.channel][0]} {c.t_s:.2f} s |" for c in changes)]
         rows = ["".join(header), "| --- |" + " ---: |" * len(changes)]
         for i, label in enumerate(_SUMMARY_ROWS):
             rows.append(f"| {label} |" + "".join(f" {column[i]} |" for column in columns))
         rows.append("")
-        rows.append("Each cell: measured \\| design-predicted (no actuator lags or limits in the prediction).")
+        rows.append("measured \\| predicted (design: no lags, no limits)")
         return "\n".join(rows)
 
     def _step_column(self, change: SetpointChange, predicted: tuple[np.ndarray, np.ndarray] | None) -> list[str]:
@@ -197,7 +197,7 @@ class FlightTrack:
         if predicted is not None:
             pred = step_metrics(t[window], np.asarray(predicted[change.channel])[window], change.r0, change.r1)
         unit = CHANNELS[change.channel][1]
-        cells = [f"{change.r0:.4g} → {change.r1:.4g} {unit}"]
+        cells = [f"{change.r0:.4g}→{change.r1:.4g} {unit}"]
         for key, spec in _SUMMARY_METRICS:
             cells.append(f"{_num(measured[key], spec)} \\| {_num(pred.get(key), spec)}")
         return cells

@@ -252,7 +252,7 @@ def default_blueprint(*, finished: FinishedFlight | None = None) -> Any:
     bottom_right: Any = events
     if finished is not None:
         summary = rrb.TextDocumentView(origin=SUMMARY, name="Steps: measured | predicted")
-        bottom_right = rrb.Horizontal(events, summary, column_shares=[1.4, 1.0])
+        bottom_right = rrb.Horizontal(events, summary, column_shares=[1.0, 1.0])
     main = rrb.Grid(
         series(AIRSPEED),
         series(PITCH),

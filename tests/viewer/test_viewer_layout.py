@@ -176,7 +176,7 @@ def test_the_default_tab_holds_the_plots_events_and_step_metrics_and_folds_the_s
 def test_the_step_metrics_are_in_the_recording_measured_beside_predicted(rrd):
     text = static_components(rrd, lay.SUMMARY)["TextDocument:text"][0]
     lines = text.splitlines()
-    assert "airspeed at 1.00 s" in lines[0] and "pitch at 2.00 s" in lines[0]
+    assert "airspeed 1.00 s" in lines[0] and "pitch 2.00 s" in lines[0]
     metrics = [line for line in lines if line.startswith(("| rise", "| overshoot", "| settle", "| ss error"))]
     assert len(metrics) == 4
     assert all(line.count("\\|") == 2 for line in metrics), "each cell pairs measured | predicted, one per step"
