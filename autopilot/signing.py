@@ -25,6 +25,7 @@ import time
 from collections import Counter
 from collections.abc import Callable
 from types import TracebackType
+from pathlib import Path
 from typing import Any
 
 from pymavlink.dialects.v20 import common as mavlink
@@ -64,12 +65,44 @@ def signing_config(
         raise ConfigError("signing: got both a key file and a passphrase, allowed: one of them")
     try:
         if key_file is not None:
-            return SigningConfig(read_key_file(key_file), link_id), key_file_warning(key_file)
+            key = read_key_file(key_file)
+            return SigningConfig(key, link_id), _joined(key_file_warning(key_file), _key_file_passphrase_note(key_file))
         if passphrase is not None:
-            return SigningConfig(key_from_passphrase(passphrase), link_id), None
+            return SigningConfig(key_from_passphrase(passphrase), link_id), passphrase_note(passphrase)
     except SigningKeyError as exc:
         raise ConfigError(str(exc)) from exc
     return None, None
+
+
+def passphrase_note(passphrase: str) -> str | None:
+    """A warning for a passphrase with white space in it, which MAVProxy would key differently.
+
+    MAVProxy's ``signing setup PASSPHRASE`` keys only the command's first word,
+    so ``"two words"`` signs as ``"two"`` there while this bridge hashes all of it.
+    """
+    if not any(c.isspace() for c in passphrase.strip()):
+        return None
+    return (
+        "the signing passphrase has spaces: MAVProxy's 'signing setup' keys only its first word, so MAVProxy "
+        "would sign with another key; use one word, or give both ends the same key file"
+    )
+
+
+def _key_file_passphrase_note(key_file: str) -> str | None:
+    """:func:`passphrase_note` for a key file that holds a passphrase (not 32 raw bytes or 64 hex digits)."""
+    try:
+        data = Path(key_file).read_bytes()
+        text = data.decode("utf-8").strip()
+    except (OSError, UnicodeDecodeError):
+        return None
+    if len(data) == 32 or (len(text) == 64 and all(c in "0123456789abcdefABCDEF" for c in text)):
+        return None
+    return passphrase_note(text)
+
+
+def _joined(*warnings: str | None) -> str | None:
+    present = [w for w in warnings if w]
+    return "; ".join(present) if present else None
 
 
 def _crc_ok(frame: bytes) -> bool | None:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from pathlib import Path
 from typing import Any
 
 HELP = "Design the airspeed/pitch controller from an aircraft file, verify it, and write a controller file."
@@ -78,6 +79,8 @@ def run(args: argparse.Namespace) -> int:
     document = controller_document(design)
     report["controller_file"] = {"sha256": document["sha256"], "path": None}
     if args.out:
+        if Path(args.out).exists() and not args.force:
+            raise DesignError(f"{args.out}: exists; pass --force to replace it, or choose another --out")
         path = write_controller_file(args.out, document, overwrite=args.force)
         report["controller_file"]["path"] = str(path)
     if args.json:

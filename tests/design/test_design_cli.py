@@ -26,7 +26,9 @@ def test_json_report_and_controller_file(tmp_path: Path, capsys) -> None:
     controller = read_controller_file(out_path)
     assert controller.rate_hz == 100.0 and controller.sha256 == report["controller_file"]["sha256"]
     assert main(["design", "--out", str(out_path)]) == 2
-    assert "exists" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "exists" in err
+    assert "--force" in err and "overwrite=True" not in err  # the command line's words, not Python's
     assert main(["design", "--out", str(out_path), "--force"]) == 0
     assert read_controller_file(out_path).aircraft_name == "paper-1985"
 

@@ -230,3 +230,21 @@ def test_counted_names_stay_bounded_whatever_ids_a_sender_invents() -> None:
         checker.check(bytes(frame))
         checker.check(bytes(mav.command_long_encode(1, 1, 60000 + k, 0, 0, 0, 0, 0, 0, 0, 0).pack(mav)))
     assert checker.report()["rejected_by_message"] == {"unsigned unknown id": 50, "unsigned COMMAND_LONG/unknown": 50}
+
+
+def test_a_passphrase_with_spaces_is_warned_of_since_mavproxy_keys_its_first_word(tmp_path) -> None:
+    from autopilot.signing import signing_config
+
+    _, warning = signing_config(key_file=None, passphrase="correct horse battery")
+    assert warning is not None and "first word" in warning
+    _, warning = signing_config(key_file=None, passphrase="correcthorse")
+    assert warning is None
+    spaced = tmp_path / "spaced.key"
+    spaced.write_text("correct horse battery\n")
+    spaced.chmod(0o600)
+    _, warning = signing_config(key_file=str(spaced), passphrase=None)
+    assert warning is not None and "first word" in warning
+    hex_key = tmp_path / "hex.key"
+    hex_key.write_text("ab" * 32 + "\n")
+    hex_key.chmod(0o600)
+    assert signing_config(key_file=str(hex_key), passphrase=None)[1] is None
