@@ -141,6 +141,21 @@ def format_report(report: dict[str, Any]) -> str:
     add(f"  {ac['description']}")
     add(f"  controller inputs (r - y, model units): {', '.join(report['inputs'])}; outputs (deviation from trim): {', '.join(report['outputs'])}")
     add("")
+    _plant_lines(add, report)
+    for i, ch in enumerate(report["channels"]):
+        _channel_lines(add, i, ch, report["outputs"])
+    _closed_loop_lines(add, report)
+    _reference_table(lines, report["reference"], "Printed (paper) vs computed (this design)")
+    _companion_lines(lines, report.get("companion"))
+    _actuator_lines(lines, report)
+    _assessment_lines(lines, report["assessment"], report["dt_s"])
+    return "\n".join(lines) + "\n"
+
+
+
+
+def _plant_lines(add: Any, report: dict[str, Any]) -> None:
+    """G(s) (23) and the decoupler N(s) (24)."""
     tr = report["transfer"]
     add("Plant G(s) = G0(s)/Delta(s)  (23)")
     add(f"  Delta   = {_poly(tr['delta'])}   roots {_roots(tr['delta_roots'])}")
@@ -154,34 +169,41 @@ def format_report(report: dict[str, Any]) -> str:
         for j, entry in enumerate(row):
             add(f"  N[{i + 1},{j + 1}] = {_ratio(entry['num'], entry['den'])}")
     add("")
-    for i, ch in enumerate(report["channels"]):
-        add(f"Channel {i + 1}: {ch['output']}  (k = {ch['k']:g}, n = {_poly(ch['n'])}, d = {_poly(ch['d'])}, q = {ch['q']:g})")
-        add(f"  cancelled from psi and m (25): {_poly(ch['cancelled'])}   roots {_roots(ch['cancelled_roots'])}")
-        add(f"  psi = {_poly(ch['psi'])}")
-        add(f"  m   = {_poly(ch['m'])}")
-        add(f"  t   = {_poly(ch['t'])}")
-        add(f"  p   = {_poly(ch['p'])}   roots {_roots(ch['p_roots'])}   (6)")
-        add(f"  a   = {_poly(ch['a'])}   (11)")
-        add(f"  b   = {_poly(ch['b'])}   (7)")
-        add(f"  c   = {_poly(ch['c'])}   (11)")
-        add(f"  u*  = -{_ratio(ch['a'], ch['c'])} y*   (12)")
-        add(f"  y*  = {_ratio(ch['c'], ch['p'])} e0   (21)")
-        add(f"  J*  = {ch['J']:.8g} for e0 = 1   (20; from y*, u* directly: {ch['J_direct']:.8g})")
-        res = ch["residuals"]
-        add("  relative residuals: " + ", ".join(f"{k} {v:.1e}" for k, v in res.items()))
-        add(f"  designed closed-loop poles, roots of t p: {_roots(ch['designed_poles'])}")
-        s = ch["step"]
-        peaks = ", ".join(f"{name} {p:.4g}" for name, p in zip(report["outputs"], s["peak_actuator"]))
-        peaks_eng = ", ".join(f"{name} {p:.4g}" for name, p in zip(report["outputs"], ch["step_peak_actuator_eng_per_eng"]))
-        settle = f"{s['settling_time_s']:.3g} s" if s["settled"] else f"not within {s['horizon_s']:.3g} s"
-        add(f"  unit step on the {ch['output']} setpoint: final {s['final']:.6g}, overshoot {s['overshoot_pct']:.3g} %, "
-            f"2% settling {settle}")
-        add(f"    peak actuator use per model unit: {peaks}; per engineering unit: {peaks_eng}")
-        imp = ch["impulse"]
-        settle = f"{imp['settling_time_s']:.3g} s" if imp["settled"] else f"not within {imp['horizon_s']:.3g} s"
-        ipeaks = ", ".join(f"{name} {p:.4g}" for name, p in zip(report["outputs"], imp["peak_actuator"]))
-        add(f"  unit impulse e0: peak {imp['peak']:.4g}, 2% settling {settle}; peak actuator use {ipeaks}")
-        add("")
+
+
+def _channel_lines(add: Any, i: int, ch: dict[str, Any], outputs: list[str]) -> None:
+    """One channel: psi, m, t, p, a, b, c, u*, y*, J* and its step and impulse."""
+    add(f"Channel {i + 1}: {ch['output']}  (k = {ch['k']:g}, n = {_poly(ch['n'])}, d = {_poly(ch['d'])}, q = {ch['q']:g})")
+    add(f"  cancelled from psi and m (25): {_poly(ch['cancelled'])}   roots {_roots(ch['cancelled_roots'])}")
+    add(f"  psi = {_poly(ch['psi'])}")
+    add(f"  m   = {_poly(ch['m'])}")
+    add(f"  t   = {_poly(ch['t'])}")
+    add(f"  p   = {_poly(ch['p'])}   roots {_roots(ch['p_roots'])}   (6)")
+    add(f"  a   = {_poly(ch['a'])}   (11)")
+    add(f"  b   = {_poly(ch['b'])}   (7)")
+    add(f"  c   = {_poly(ch['c'])}   (11)")
+    add(f"  u*  = -{_ratio(ch['a'], ch['c'])} y*   (12)")
+    add(f"  y*  = {_ratio(ch['c'], ch['p'])} e0   (21)")
+    add(f"  J*  = {ch['J']:.8g} for e0 = 1   (20; from y*, u* directly: {ch['J_direct']:.8g})")
+    res = ch["residuals"]
+    add("  relative residuals: " + ", ".join(f"{k} {v:.1e}" for k, v in res.items()))
+    add(f"  designed closed-loop poles, roots of t p: {_roots(ch['designed_poles'])}")
+    s = ch["step"]
+    peaks = ", ".join(f"{name} {p:.4g}" for name, p in zip(outputs, s["peak_actuator"]))
+    peaks_eng = ", ".join(f"{name} {p:.4g}" for name, p in zip(outputs, ch["step_peak_actuator_eng_per_eng"]))
+    settle = f"{s['settling_time_s']:.3g} s" if s["settled"] else f"not within {s['horizon_s']:.3g} s"
+    add(f"  unit step on the {ch['output']} setpoint: final {s['final']:.6g}, overshoot {s['overshoot_pct']:.3g} %, "
+        f"2% settling {settle}")
+    add(f"    peak actuator use per model unit: {peaks}; per engineering unit: {peaks_eng}")
+    imp = ch["impulse"]
+    settle = f"{imp['settling_time_s']:.3g} s" if imp["settled"] else f"not within {imp['horizon_s']:.3g} s"
+    ipeaks = ", ".join(f"{name} {p:.4g}" for name, p in zip(outputs, imp["peak_actuator"]))
+    add(f"  unit impulse e0: peak {imp['peak']:.4g}, 2% settling {settle}; peak actuator use {ipeaks}")
+    add("")
+
+
+def _closed_loop_lines(add: Any, report: dict[str, Any]) -> None:
+    """The closed loop, the controller and where its file went."""
     cl = report["closed_loop"]
     add("Closed loop (plant + N + regulator, continuous state space)")
     add(f"  poles: {_roots(cl['poles'])}")
@@ -200,11 +222,6 @@ def format_report(report: dict[str, Any]) -> str:
     where = f"written to {cf['path']}" if cf["path"] else "not written (use --out PATH)"
     add(f"  controller file sha256 {cf['sha256']}, {where}")
     add(f"  the controller file holds {report['controller_file_holds']}")
-    _reference_table(lines, report["reference"], "Printed (paper) vs computed (this design)")
-    _companion_lines(lines, report.get("companion"))
-    _actuator_lines(lines, report)
-    _assessment_lines(lines, report["assessment"], report["dt_s"])
-    return "\n".join(lines) + "\n"
 
 
 def _reference_table(lines: list[str], reference: list[dict[str, Any]], title: str) -> None:
