@@ -28,7 +28,7 @@ class SlackCollector:
     collection is as it was.
     """
 
-    __slots__ = ("collections", "longest_ns", "_was_enabled", "_active")
+    __slots__ = ("_active", "_was_enabled", "collections", "longest_ns")
 
     def __init__(self) -> None:
         self.collections = [0, 0, 0]

@@ -21,6 +21,7 @@ is a warning, and only a rate at which the bridge would fail safe fails.)
 
 from __future__ import annotations
 
+import itertools
 import time
 from collections import Counter
 from collections.abc import Callable
@@ -187,7 +188,7 @@ class LinkMeasurement:
         if not self.heartbeat_s:
             return float("inf")
         times = self.heartbeat_s + [self.end_s]
-        return max(b - a for a, b in zip(times, times[1:]))
+        return max(b - a for a, b in itertools.pairwise(times))
 
 
 def measure_link(

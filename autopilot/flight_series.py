@@ -46,7 +46,7 @@ class FlightSeries:
     ``events`` holds ``(mono_ns, name, level, message)`` of every event.
     """
 
-    __slots__ = ("capacity", "ticks", "_arrays", "events")
+    __slots__ = ("_arrays", "capacity", "events", "ticks")
 
     def __init__(self, capacity: int) -> None:
         self.capacity = max(1, int(capacity))

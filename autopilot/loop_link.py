@@ -72,7 +72,7 @@ def _hello_encoder(bridge: Bridge) -> Any:
 class LoopLink:
     """The link, the recorder and the bridge, wired together for one flight."""
 
-    __slots__ = ("bridge", "link", "recorder", "clock", "reads", "aged", "floor_ns", "collector")
+    __slots__ = ("aged", "bridge", "clock", "collector", "floor_ns", "link", "reads", "recorder")
 
     def __init__(self, bridge: Bridge, link: Any, recorder: Recorder, clock: Callable[[], int]) -> None:
         self.bridge, self.link, self.recorder, self.clock = bridge, link, recorder, clock

@@ -38,8 +38,8 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import subprocess
 import struct
+import subprocess
 import sys
 import tempfile
 import time

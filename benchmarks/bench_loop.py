@@ -72,11 +72,11 @@ os.environ.setdefault("XDG_CONFIG_HOME", tempfile.mkdtemp(prefix="bench-loop-con
 from autopilot.bridge import Bridge  # noqa: E402
 from autopilot.config import FlyConfig, LinkConfig, TimingConfig  # noqa: E402
 from autopilot.link import MavlinkLink  # noqa: E402
-from autopilot.recording import NullRecorder  # noqa: E402
 from autopilot.loop_link import LoopLink, wait_for_vehicle  # noqa: E402  (the same reads the loop does)
+from autopilot.realtime_os import split_cpus_for_simulator  # noqa: E402
+from autopilot.recording import NullRecorder  # noqa: E402
 from autopilot.runner import fly  # noqa: E402
 from autopilot.scenario import parse_scenario_toml  # noqa: E402
-from autopilot.realtime_os import split_cpus_for_simulator  # noqa: E402
 from design.aircraft_file import builtin_aircraft_path, read_aircraft_file  # noqa: E402
 from design.controller_file import controller_document, parse_controller_document  # noqa: E402
 from design.pipeline import design_controller  # noqa: E402

@@ -248,7 +248,7 @@ def main() -> int:
         rows = bench_control_thread(args.seconds, folder, controller)
         rows += bench_conversion(args.minutes, folder, controller_text)
     widths = [max(len(r[i]) for r in rows + [("measure", "value", "goal", "note")]) for i in range(4)]
-    line = " | ".join("{:<%d}" % w for w in widths)
+    line = " | ".join(f"{{:<{w}}}" for w in widths)
     print(line.format("measure", "value", "goal", "note"))
     print("-+-".join("-" * w for w in widths))
     for row in rows:

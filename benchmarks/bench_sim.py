@@ -27,9 +27,9 @@ import statistics
 import time
 from collections import Counter
 
+from hil.mavlink.frames import Encoder, FrameParser
 from hil.sim import SimConfig, run_simulator_process
 from hil.sim.simulator import Simulator
-from hil.mavlink.frames import Encoder, FrameParser
 
 GOALS_X = {50.0: 80.0, 100.0: 40.0}
 #: The responder polls this long before it blocks (``autopilot fly`` does the same in lockstep).
@@ -37,7 +37,8 @@ RESPONDER_SPIN_S = 0.0005
 
 
 def _cpu_s(pid: int) -> float:
-    fields = open(f"/proc/{pid}/stat").read().rsplit(")", 1)[1].split()
+    with open(f"/proc/{pid}/stat") as stat:
+        fields = stat.read().rsplit(")", 1)[1].split()
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 

@@ -33,6 +33,7 @@ over the engaged ticks (and per window).
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
@@ -197,7 +198,7 @@ def _transitions(r: np.ndarray, tolerance: float) -> list[tuple[int, int, float,
         return []
     starts = [int(idx[0])]
     ends_of_change = []
-    for a, b in zip(idx[:-1], idx[1:]):
+    for a, b in itertools.pairwise(idx):
         if b != a + 1:
             ends_of_change.append(int(a))
             starts.append(int(b))

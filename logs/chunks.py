@@ -41,7 +41,7 @@ class ChunkReader:
         self.path, self.validate_crc = path, validate_crc
         self.zstd: Any = None
         try:
-            self.file = open(path, "rb")
+            self.file = open(path, "rb")  # noqa: SIM115 - held open by the reader, closed by its close()/__exit__
         except OSError as exc:
             raise LogFormatError(f"cannot read run log {path}: {exc}") from exc
 
@@ -89,7 +89,7 @@ def _decompress(path: Path, chunk: Chunk, body: bytes, *, validate_crc: bool, zs
         raise
     except ImportError as exc:
         raise LogFormatError(f"chunk at byte {chunk.offset} of {path} needs {chunk.compression}: {exc}") from exc
-    except Exception as exc:  # noqa: BLE001 - zstandard.ZstdError and friends
+    except Exception as exc:
         raise LogFormatError(f"chunk at byte {chunk.offset} of {path} does not decompress: {exc}") from exc
     if len(data) != chunk.uncompressed_size:
         raise LogFormatError(
@@ -125,7 +125,7 @@ def index_chunk(path: Path, chunk: Chunk, buf: bytes, scan: Scan) -> dict[int, n
                 c = McapChannel.read(ReadDataStream(io.BytesIO(buf[body : body + length])))
                 scan.channels.setdefault(c.id, (c.topic, c.message_encoding, c.schema_id))
             pos = body + length
-    except Exception as exc:  # noqa: BLE001 - damaged records inside a chunk
+    except Exception as exc:
         raise LogFormatError(f"chunk at byte {chunk.offset} of {path} has a damaged record at {pos}: {exc}") from exc
     return {cid: np.array(e, dtype=INDEX_ENTRY) for cid, e in entries.items()}
 

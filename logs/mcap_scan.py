@@ -143,7 +143,7 @@ def scan_bytes(data: bytes | mmap.mmap, path: Path) -> Scan:
                 break
         except LogFormatError:
             raise
-        except Exception as exc:  # noqa: BLE001 - any parse failure of a damaged record
+        except Exception as exc:
             raise LogFormatError(
                 f"{path} has a damaged record (opcode 0x{opcode:02x}) at byte {offset}: {exc}"
             ) from exc

@@ -52,7 +52,7 @@ import sys
 import threading
 import time
 from collections.abc import Iterable, Mapping
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
 from types import TracebackType
 from typing import Any, BinaryIO
@@ -117,31 +117,31 @@ class McapRecorder:
     """
 
     __slots__ = (
-        "_path",
-        "_file",
-        "_writer",
         "_channel_ids",
+        "_closed",
+        "_dropped",
         "_encodings",
-        "_sequences",
-        "_queue",
-        "_queue_size",
+        "_error",
+        "_failed",
+        "_file",
         "_flush_period_s",
         "_fsync",
-        "_wall_ns0",
-        "_mono_ns0",
-        "_open",
-        "_records",
-        "_dropped",
-        "_written",
-        "_failed",
-        "_stop",
-        "_thread",
-        "_error",
-        "_previous_switch_interval_s",
-        "_run_end",
-        "_closed",
         "_last_mono_ns",
         "_lock",
+        "_mono_ns0",
+        "_open",
+        "_path",
+        "_previous_switch_interval_s",
+        "_queue",
+        "_queue_size",
+        "_records",
+        "_run_end",
+        "_sequences",
+        "_stop",
+        "_thread",
+        "_wall_ns0",
+        "_writer",
+        "_written",
     )
 
     def __init__(self) -> None:
@@ -189,7 +189,7 @@ class McapRecorder:
         _check_options(queue_size, flush_period_s, chunk_size_bytes, gil_switch_interval_s)
         clock = run_clock if run_clock is not None else (time.time_ns(), time.monotonic_ns())
         wall_ns0, mono_ns0 = int(clock[0]), int(clock[1])
-        start_utc = datetime.fromtimestamp(wall_ns0 / 1e9, timezone.utc)
+        start_utc = datetime.fromtimestamp(wall_ns0 / 1e9, UTC)
         path, file = open_new_file(path_or_dir, aircraft_name, start_utc)
         try:
             started = start_file(
@@ -478,7 +478,7 @@ class McapRecorder:
             "records": str(self._written),
             "dropped": str(self._dropped),
             "failed": str(self._failed),
-            "end_time_utc": datetime.now(timezone.utc).isoformat(timespec="milliseconds"),
+            "end_time_utc": datetime.now(UTC).isoformat(timespec="milliseconds"),
             "last_record_mono_ns": str(self._last_mono_ns),
             **self._run_end,
         }

@@ -18,7 +18,7 @@ import re
 import socket
 import sys
 from collections.abc import Mapping
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any, BinaryIO
 
@@ -36,7 +36,7 @@ def default_run_path(directory: str | os.PathLike[str], aircraft_name: str, *, n
     name is reduced to letters, digits, ``_``, ``.`` and ``-``. The path may
     exist; :meth:`logs.recorder.McapRecorder.create` picks a free one.
     """
-    stamp = (now or datetime.now(timezone.utc)).strftime("%Y%m%dT%H%M%SZ")
+    stamp = (now or datetime.now(UTC)).strftime("%Y%m%dT%H%M%SZ")
     safe = _SAFE_NAME.sub("_", aircraft_name).strip("_.") or "aircraft"
     return Path(directory) / f"{stamp}-{safe}.mcap"
 

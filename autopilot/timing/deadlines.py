@@ -62,8 +62,16 @@ class DeadlineClock:
     """
 
     __slots__ = (
-        "period_ns", "spin_ns", "quiet_ns", "window_ns", "poll_stop_ns", "margin", "_clock", "start_ns", "index",
+        "_clock",
+        "index",
+        "margin",
         "overruns",
+        "period_ns",
+        "poll_stop_ns",
+        "quiet_ns",
+        "spin_ns",
+        "start_ns",
+        "window_ns",
     )
 
     def __init__(

@@ -46,9 +46,25 @@ class PhaseAligner:
     phases again and returns one new delay (:attr:`alignments` counts them).
     """
 
-    __slots__ = ("period_ns", "settle_ticks", "samples", "quantile", "guard_ns", "realign_after", "_phases",
-                 "_last_arrival", "_ticks", "_misses", "aligned_at_tick", "alignments", "realigning", "delay_ns",
-                 "scatter_ns", "window_ns", "reason")
+    __slots__ = (
+        "_last_arrival",
+        "_misses",
+        "_phases",
+        "_ticks",
+        "aligned_at_tick",
+        "alignments",
+        "delay_ns",
+        "guard_ns",
+        "period_ns",
+        "quantile",
+        "realign_after",
+        "realigning",
+        "reason",
+        "samples",
+        "scatter_ns",
+        "settle_ticks",
+        "window_ns",
+    )
 
     def __init__(
         self,
@@ -134,7 +150,7 @@ class PhaseAligner:
         """
         period = self.period_ns
         offset = (offset_ns + period // 2) % period - period // 2
-        if 0 < offset or offset < -(self.window_ns + self.guard_ns):
+        if offset > 0 or offset < -(self.window_ns + self.guard_ns):
             self._misses += 1
         else:
             self._misses = 0

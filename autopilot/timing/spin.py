@@ -52,8 +52,21 @@ class SpinMargin:
     """
 
     __slots__ = (
-        "initial_ns", "min_ns", "max_ns", "quantile", "guard_ns", "window", "warmup", "update_every", "bin_ns",
-        "spin_ns", "quantile_ns", "seen", "_ring", "_counts", "_since_update",
+        "_counts",
+        "_ring",
+        "_since_update",
+        "bin_ns",
+        "guard_ns",
+        "initial_ns",
+        "max_ns",
+        "min_ns",
+        "quantile",
+        "quantile_ns",
+        "seen",
+        "spin_ns",
+        "update_every",
+        "warmup",
+        "window",
     )
 
     def __init__(
@@ -110,7 +123,7 @@ class SpinMargin:
         n = min(self.seen, self.window)
         needed = self.quantile * n
         total = 0
-        for b, count in enumerate(self._counts):
+        for b, count in enumerate(self._counts):  # noqa: B007 - b, the bin reached, is read after the loop
             total += count
             if total >= needed:
                 break

@@ -60,8 +60,20 @@ class Layout:
     """What packing and unpacking one pymavlink message class needs, computed once."""
 
     __slots__ = (
-        "cls", "msg_id", "crc_extra", "crc_extra_byte", "struct", "size", "_wire", "_pick", "_fields", "_chars",
-        "_names", "_template", "_wire_args", "_get_wire",
+        "_chars",
+        "_fields",
+        "_get_wire",
+        "_names",
+        "_pick",
+        "_template",
+        "_wire",
+        "_wire_args",
+        "cls",
+        "crc_extra",
+        "crc_extra_byte",
+        "msg_id",
+        "size",
+        "struct",
     )
 
     def __init__(self, cls: type[mavlink.MAVLink_message]) -> None:

@@ -54,7 +54,7 @@ REJECT_KINDS = (
 class FrameParser:
     """Splits one datagram into decoded messages, counting what it rejects."""
 
-    __slots__ = ("_mav", "rejected", "_checker")
+    __slots__ = ("_checker", "_mav", "rejected")
 
     def __init__(self, rejected: Counter[str], checker: SignatureChecker | None = None) -> None:
         self._mav = mavlink.MAVLink(None)

@@ -210,7 +210,7 @@ class FrameSigner:
     network time yet) then still signs with timestamps the vehicle accepts.
     """
 
-    __slots__ = ("_key", "_link_id", "_clock", "_floor", "_last", "signed")
+    __slots__ = ("_clock", "_floor", "_key", "_last", "_link_id", "signed")
 
     def __init__(
         self,
@@ -260,7 +260,7 @@ class SignatureChecker:
     ``"unsigned HIL_ACTUATOR_CONTROLS"``).
     """
 
-    __slots__ = ("_key", "_clock", "_streams", "_local", "accepted", "rejected", "rejected_by_message")
+    __slots__ = ("_clock", "_key", "_local", "_streams", "accepted", "rejected", "rejected_by_message")
 
     def __init__(self, config: SigningConfig, *, wall_clock: Callable[[], float] = time.time) -> None:
         self._key = config.key
@@ -268,7 +268,7 @@ class SignatureChecker:
         self._streams: dict[tuple[int, int, int], int] = {}
         self._local = 0
         self.accepted = 0
-        self.rejected: Counter[str] = Counter({kind: 0 for kind in SIGNING_REJECT_KINDS})
+        self.rejected: Counter[str] = Counter(dict.fromkeys(SIGNING_REJECT_KINDS, 0))
         self.rejected_by_message: Counter[str] = Counter()
 
     def check(self, frame: bytes | bytearray) -> str | None:

@@ -21,7 +21,7 @@ from design.aircraft_file import Signal
 class Actuator:
     """One actuator channel; counts the commands it had to clip."""
 
-    __slots__ = ("signal", "_lag_factor", "_max_step", "_power_cache", "command", "position", "clipped_commands")
+    __slots__ = ("_lag_factor", "_max_step", "_power_cache", "clipped_commands", "command", "position", "signal")
 
     def __init__(self, signal: Signal, *, time_constant_s: float, dt_s: float, lagged: bool) -> None:
         if signal.rate_limit_per_s is None:

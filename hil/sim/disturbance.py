@@ -47,7 +47,7 @@ class ImpulseDisturbance:
     The vehicle folds these matrices into its own step (:mod:`hil.sim.vehicle`).
     """
 
-    __slots__ = ("phi", "b", "c", "channels")
+    __slots__ = ("b", "c", "channels", "phi")
 
     def __init__(self, filters: Mapping[str, ImpulseFilter], output_names: Sequence[str], *, dt_s: float) -> None:
         blocks_a, cols_b, rows_c = [], [], []

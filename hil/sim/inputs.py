@@ -41,7 +41,7 @@ PWM_MAX_US = 2200
 
 
 class _Channel:
-    __slots__ = ("name", "override", "override_since_us", "hil")
+    __slots__ = ("hil", "name", "override", "override_since_us")
 
     def __init__(self, name: str) -> None:
         self.name = name

@@ -42,7 +42,7 @@ def _quantile(values: list[float], q: float) -> float:
 class SendLead:
     """How many seconds before a telemetry instant to wake (see the module docstring)."""
 
-    __slots__ = ("maximum_s", "lead_s", "_needed", "_count")
+    __slots__ = ("_count", "_needed", "lead_s", "maximum_s")
 
     def __init__(self, maximum_s: float) -> None:
         self.maximum_s = maximum_s
@@ -62,7 +62,7 @@ class SendLead:
 class SendTiming:
     """Lateness of the real-time telemetry frames: sent minus due, in seconds."""
 
-    __slots__ = ("_lateness", "sent", "late")
+    __slots__ = ("_lateness", "late", "sent")
 
     def __init__(self) -> None:
         self._lateness: deque[float] = deque(maxlen=WINDOW)

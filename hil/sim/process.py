@@ -165,7 +165,7 @@ def run_simulator_thread(config: SimConfig | None = None) -> Iterator[Simulator]
         def target() -> None:
             try:
                 simulator.run(stop_event.is_set)
-            except BaseException as exc:  # reported to the caller on exit
+            except BaseException as exc:  # noqa: BLE001 - anything the thread dies of is reported to the caller on exit
                 errors.append(exc)
 
         thread = threading.Thread(target=target, name="hil-simulator", daemon=True)

@@ -18,7 +18,7 @@ _BLOCK = 1024
 class Sensor:
     """Delay line plus bias and noise; ``push`` the true values of every physics step, ``read`` when sampled."""
 
-    __slots__ = ("_history", "_bias", "_std", "_rng", "_noise", "_next")
+    __slots__ = ("_bias", "_history", "_next", "_noise", "_rng", "_std")
 
     def __init__(self, settings: SensorSettings, *, dt_s: float, initial: float, rng: np.random.Generator) -> None:
         delay_steps = int(round(settings.delay_s / dt_s))

@@ -98,7 +98,7 @@ class Simulator:
             aircraft, self.settings, config, chunk_steps=min(config.steps_per_frame, MAX_CHUNK_STEPS)
         )
         self._step_us = 1e6 / config.physics_rate_hz
-        self.rejected: Counter[str] = Counter({kind: 0 for kind in REJECT_KINDS})
+        self.rejected: Counter[str] = Counter(dict.fromkeys(REJECT_KINDS, 0))
         self._checker, self._parser, self._encoder = _wire(config, self.rejected)
         self._schedule = Schedule(config.telemetry_rates_hz(), physics_rate_hz=config.physics_rate_hz)
         home = (self.settings.latitude_deg, self.settings.longitude_deg, self.settings.altitude_m)

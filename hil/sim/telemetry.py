@@ -105,7 +105,7 @@ MANUAL_MODE = 0
 class Schedule:
     """Per-message periods in physics steps and the step each is next due."""
 
-    __slots__ = ("_physics_rate_hz", "_defaults", "_period", "_next")
+    __slots__ = ("_defaults", "_next", "_period", "_physics_rate_hz")
 
     def __init__(self, rates_hz: Mapping[str, float], *, physics_rate_hz: float) -> None:
         self._physics_rate_hz = physics_rate_hz

@@ -30,7 +30,7 @@ class DrydenTurbulence:
     its own step (:mod:`hil.sim.vehicle`).
     """
 
-    __slots__ = ("ad", "noise_gain", "c", "_rng", "sigma_m_s")
+    __slots__ = ("_rng", "ad", "c", "noise_gain", "sigma_m_s")
 
     def __init__(
         self,

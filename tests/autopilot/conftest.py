@@ -121,7 +121,7 @@ class FakeVehicle:
         self._encoder = VehicleEncoder()
         self._parser = mavlink.MAVLink(None)
 
-    def __enter__(self) -> "FakeVehicle":
+    def __enter__(self) -> FakeVehicle:
         self._thread.start()
         return self
 

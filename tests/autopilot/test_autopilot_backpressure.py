@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
-from autopilot.recording import FanoutRecorder, NullRecorder
 from autopilot.lockstep_loop import let_the_recorder_catch_up
+from autopilot.recording import FanoutRecorder, NullRecorder
 
 
 class _Backlog(NullRecorder):

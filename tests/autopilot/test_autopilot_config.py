@@ -187,5 +187,5 @@ def test_simulator_and_rerun_options_from_the_file(tmp_path) -> None:
     path.write_text("[simulator]\nturbulence = 'light'\nseed = 7\n[logging]\nrerun = 'save out.rrd'\n")
     config = fly.effective_config(_args("--config", str(path), "--sim-seed", "9"))
     assert (config.simulator.turbulence, config.simulator.seed, config.simulator.noise, config.logging.rerun) == ("light", 9, False, "save out.rrd")
-    with pytest.raises(ConfigError, match="simulator.turbulence"):
+    with pytest.raises(ConfigError, match=r"simulator\.turbulence"):
         parse_config_toml("[simulator]\nturbulence = 'stormy'")

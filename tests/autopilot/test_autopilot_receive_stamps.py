@@ -129,12 +129,11 @@ def _free_tcp_port() -> int:
 def test_tcp_reads_have_no_age(vehicle_encoder):
     port = _free_tcp_port()
     frame = vehicle_encoder().heartbeat()
-    with MavlinkLink(f"tcpin:127.0.0.1:{port}") as link:
-        with socket.create_connection(("127.0.0.1", port), timeout=2.0) as client:
-            link.read()  # accepts the connection
-            client.sendall(frame)
-            time.sleep(WAIT_S)
-            assert _read(link) == frame
+    with MavlinkLink(f"tcpin:127.0.0.1:{port}") as link, socket.create_connection(("127.0.0.1", port), timeout=2.0) as client:
+        link.read()  # accepts the connection
+        client.sendall(frame)
+        time.sleep(WAIT_S)
+        assert _read(link) == frame
     assert link.last_read_age_ns == 0  # a stream has no per-datagram stamp: the loop stamps at the read
 
 

@@ -30,7 +30,7 @@ def _feed(aligner: PhaseAligner, phases_ns: list[int], *, start_ns: int = 5 * PE
         if out is not None:
             assert result is None, "the aligner answers once"
             result = out
-    return result, [a for a in arrivals]
+    return result, list(arrivals)
 
 
 def _ages_after(delay_ns: int, arrivals: list[int], start_ns: int) -> list[int]:
@@ -136,14 +136,14 @@ def _aligned(window_phase_ns: int = 2_000_000, **kwargs) -> tuple[PhaseAligner, 
 
 
 def test_the_window_runs_from_the_earliest_sample_to_the_deadline():
-    aligner, delay = _aligned()
+    aligner, _delay = _aligned()
     # spread of the samples (at most 40 µs) plus the guard: where arrivals are expected before each deadline
     assert 250_000 <= aligner.window_ns <= 250_000 + 40_000
     assert "arrivals from" in aligner.describe()
 
 
 def test_a_moved_stream_is_aligned_again_after_realign_after_misses_in_a_row():
-    aligner, delay = _aligned()
+    aligner, _delay = _aligned()
     deadline = 100 * PERIOD
     arrival_phase = -150_000  # in the window: 150 µs before each deadline
     for k in range(50):

@@ -89,9 +89,8 @@ def _fly(paper, port, fake_vehicle, recorder, timing=None):
             seen.append((os.sched_getscheduler(0), get_timer_slack_ns()))
 
     before = (os.sched_getscheduler(0), get_timer_slack_ns(), os.sched_getaffinity(0))
-    with fake_vehicle(port):
-        with MavlinkLink(config.link.connect) as link:
-            result = fly(bridge, link, recorder, duration_s=SCENARIO.duration_s, on_tick=on_tick)
+    with fake_vehicle(port), MavlinkLink(config.link.connect) as link:
+        result = fly(bridge, link, recorder, duration_s=SCENARIO.duration_s, on_tick=on_tick)
     after = (os.sched_getscheduler(0), get_timer_slack_ns(), os.sched_getaffinity(0))
     return result, seen[0], before, after
 

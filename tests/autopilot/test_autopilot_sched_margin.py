@@ -217,7 +217,7 @@ def test_the_low_cpu_mode_sleeps_up_to_each_deadline_and_never_spins(monkeypatch
         asked: list[float] = []
 
         def sleep(seconds: float) -> None:  # wakes 40 µs late, as a timer does
-            asked.append(seconds)
+            asked.append(seconds)  # noqa: B023 - called in this iteration only
             fake.sleep(seconds)
             fake.now_ns += 40_000
 

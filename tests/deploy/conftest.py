@@ -27,7 +27,7 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from autopilot.cli import main  # noqa: E402
+from autopilot.cli import main
 
 
 @pytest.fixture(scope="session")

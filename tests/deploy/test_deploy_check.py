@@ -12,8 +12,8 @@ import os
 from pymavlink.dialects.v20 import common as mavlink
 
 from autopilot.cli import main
-from hil.sim import SimConfig, run_simulator_process
 from hil.mavlink.signing import SigningConfig
+from hil.sim import SimConfig, run_simulator_process
 
 KEY = bytes(range(1, 33))
 

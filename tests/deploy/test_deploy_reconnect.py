@@ -7,6 +7,8 @@ the sleep are injected so the backoff is checked exactly.
 
 from __future__ import annotations
 
+import itertools
+
 import pytest
 
 from autopilot.connection import ReconnectingLink
@@ -77,7 +79,7 @@ def test_backoff_doubles_up_to_its_limit_and_the_link_comes_back() -> None:
     for _ in range(20):
         link.wait_readable(0.05)
     retries = world.attempts[1:]
-    gaps = [round(b - a, 6) for a, b in zip(retries, retries[1:])]
+    gaps = [round(b - a, 6) for a, b in itertools.pairwise(retries)]
     assert retries[0] == pytest.approx(0.1)
     assert gaps[:3] == [0.2, 0.4, 0.5] and set(gaps[3:]) == {0.5}
     assert link.connected and link.reopens == 1 and link.losses == 1 and link.failed_opens == len(retries) - 1

@@ -24,12 +24,12 @@ from dataclasses import replace
 from pathlib import Path
 
 import pytest
+from unit_file import unit_entries
 
 from autopilot.config import config_from_mapping
-from hil.sim import SimConfig, run_simulator_process
 from hil.mavlink.signing import SigningConfig
+from hil.sim import SimConfig, run_simulator_process
 from logs.reader import open_run
-from unit_file import unit_entries
 
 KEY = bytes(range(1, 33))
 

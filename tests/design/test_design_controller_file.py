@@ -86,7 +86,7 @@ def test_rehashed_document_with_a_wrong_shape_is_refused(paper_document) -> None
 
 
 def test_not_json_is_refused() -> None:
-    with pytest.raises(ControllerFileError, match="x.json: not valid JSON"):
+    with pytest.raises(ControllerFileError, match=r"x\.json: not valid JSON"):
         parse_controller_document("{", source="x.json")
 
 

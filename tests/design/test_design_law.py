@@ -96,7 +96,7 @@ def _saturate_then_release(c, method: str):
     sp = np.tile([201.0, 0.04], (steps, 1))
     release = int(30 / c.dt_s)
     sp[:release, 0] += 30.0
-    ys, us, sat = _fly_linear(c, _law(c, anti_windup=method), sp, steps)
+    ys, _us, sat = _fly_linear(c, _law(c, anti_windup=method), sp, steps)
     gained = ys[release, 0] - 201.0
     after = ys[release:, 0] - 201.0
     return sat[:release, 1].mean(), gained, after, ys

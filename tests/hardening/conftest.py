@@ -17,11 +17,13 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from autopilot.scenario import parse_scenario_toml  # noqa: E402
-from design.aircraft_file import builtin_aircraft_path, read_aircraft_file  # noqa: E402
-from design.controller_file import ControllerFile, controller_document, parse_controller_document  # noqa: E402
-from design.pipeline import design_controller  # noqa: E402
-from flight_support import STEADY_SCENARIO  # noqa: E402
+from flight_support import STEADY_SCENARIO
+
+from autopilot.scenario import parse_scenario_toml
+from design.aircraft_file import builtin_aircraft_path, read_aircraft_file
+from design.controller_file import ControllerFile, controller_document, parse_controller_document
+from design.pipeline import design_controller
+
 
 @dataclass(frozen=True)
 class PaperController:

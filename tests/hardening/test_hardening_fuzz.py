@@ -15,14 +15,14 @@ import socket
 import time
 
 import pytest
+from flight_support import ThreadFlight, check_commands, decode_all
+from hostile_frames import MALFORMED_KINDS, build_corpus
+from link_proxy import LinkProxy
 from pymavlink.dialects.v20 import common as mavlink
 
 from autopilot.bridge import Bridge
 from autopilot.config import FlyConfig, LinkConfig
 from hil.sim import SimConfig, run_simulator_process
-from hostile_frames import MALFORMED_KINDS, build_corpus
-from link_proxy import LinkProxy
-from flight_support import ThreadFlight, check_commands, decode_all
 
 PERIOD_NS = 20_000_000
 BULK_IN_PROCESS = 100_000

@@ -20,11 +20,11 @@ import time
 from contextlib import ExitStack
 
 import pytest
+from flight_support import ListRecorder, ThreadFlight, check_commands, decode_all, reengage_jumps, stale_engaged_ticks
+from link_proxy import CLEAN, Impairment, LinkProxy
 
 from autopilot.config import FlyConfig, LinkConfig, OutputConfig
-from flight_support import ListRecorder, ThreadFlight, check_commands, decode_all, reengage_jumps, stale_engaged_ticks
 from hil.sim import SimConfig, run_simulator_process
-from link_proxy import CLEAN, Impairment, LinkProxy
 
 BUMPLESS_TOL = 1e-9
 LOSSY = Impairment(loss=0.2, duplicate=0.05, reorder=0.1)

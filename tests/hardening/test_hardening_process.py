@@ -21,10 +21,10 @@ import time
 from pathlib import Path
 
 import pytest
+from flight_support import STEADY_SCENARIO
 from pymavlink.dialects.v20 import common as mavlink
 
 from autopilot import cli
-from flight_support import STEADY_SCENARIO
 from hil.sim import SimConfig, run_simulator_process
 from logs.errors import LogError
 from logs.reader import open_run
@@ -136,7 +136,7 @@ def test_sigterm_and_ctrl_c_release_the_override_and_finish_the_log(tmp_path, pa
             _wait_overriding(child, sim, trim["throttle"])
             before = sim.stats()
             child.send_signal(signum)
-            out, err = _reap(child)
+            _out, err = _reap(child)
         finally:
             if child.poll() is None:
                 _reap(child)

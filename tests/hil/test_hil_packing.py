@@ -7,9 +7,9 @@ from collections import Counter
 
 import pytest
 
+from hil.mavlink.frames import Encoder, FrameParser
 from hil.sim import SimConfig, run_simulator_thread
 from hil.sim.errors import SimError
-from hil.mavlink.frames import Encoder, FrameParser
 
 FRAME_END = "HIL_STATE_QUATERNION"
 

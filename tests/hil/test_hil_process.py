@@ -73,9 +73,8 @@ def test_process_binds_a_free_loopback_port_and_frees_it_on_exit(make_client):
 def test_a_start_up_error_is_reported(free_udp_port):
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as squatter:
         squatter.bind(("127.0.0.1", free_udp_port))
-        with pytest.raises(SimError, match="cannot bind"):
-            with run_simulator_process(SimConfig(listen_port=free_udp_port)):
-                pass
+        with pytest.raises(SimError, match="cannot bind"), run_simulator_process(SimConfig(listen_port=free_udp_port)):
+            pass
 
 
 def test_cli_runs_until_ctrl_c(free_udp_port, repo_root, make_client):

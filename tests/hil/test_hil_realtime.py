@@ -6,6 +6,7 @@ machine is shared); everything else is checked on the simulator's own stamps.
 
 from __future__ import annotations
 
+import itertools
 import socket
 import time
 from collections import Counter, defaultdict
@@ -133,7 +134,7 @@ def test_real_time_step_response_equals_the_analytic_response(paper_aircraft, an
     t_cmd_s = stats["last_command_time_us"] / 1e6
     assert stats["accepted_commands"] == 1
     times, got_pitch, got_airspeed = [], [], []
-    for previous, msg in zip(messages, messages[1:]):
+    for previous, msg in itertools.pairwise(messages):
         # VFR_HUD carries no stamp: it is sent right after the ATTITUDE of the same step
         if msg.get_type() == "VFR_HUD" and previous.get_type() == "ATTITUDE":
             times.append(previous.time_boot_ms / 1e3)

@@ -151,11 +151,11 @@ def test_prediction_of_the_sample_run_is_the_design_prediction() -> None:
     """logs.prediction converts units around design.prediction.simulate_sampled_loop, nothing more."""
     from pathlib import Path
 
-    from design.controller_file import parse_controller_document
+    from autopilot.run_log import sent_disturbances
     from autopilot.scenario import parse_scenario_toml
     from autopilot.summary import disturbance_model
+    from design.controller_file import parse_controller_document
     from design.prediction import simulate_sampled_loop
-    from autopilot.run_log import sent_disturbances
     from logs.prediction import predicted_response
     from logs.reader import open_run
 

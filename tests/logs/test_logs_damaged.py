@@ -159,5 +159,5 @@ def test_a_damaged_record_length_in_a_finished_file_is_corrupt_not_recovered(tmp
     data[end + 1 : end + 9] = (2**40).to_bytes(8, "little")  # the record after the first chunk claims 1 TiB
     bad = tmp_path / "bad_length.mcap"
     bad.write_bytes(bytes(data))
-    with pytest.raises(LogFormatError, match="corrupt.*footer"):
+    with pytest.raises(LogFormatError, match=r"corrupt.*footer"):
         open_run(bad)

@@ -60,7 +60,7 @@ def forks(monkeypatch: pytest.MonkeyPatch) -> list[tuple[int, int]]:
     ranges: list[tuple[int, int]] = []
     original = forking._fork_worker
 
-    def counting(work, lo, hi):  # noqa: ANN001, ANN202 - same signature as the original
+    def counting(work, lo, hi):
         ranges.append((lo, hi))
         pid, fd = original(work, lo, hi)
         PIDS.append(pid)

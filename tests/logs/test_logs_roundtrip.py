@@ -15,13 +15,13 @@ import numpy as np
 import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from synthetic import SyntheticRun, record_synthetic_run, synthetic_controller_document  # noqa: E402
+from synthetic import SyntheticRun, record_synthetic_run, synthetic_controller_document
 
-from autopilot.recording import FanoutRecorder  # noqa: E402
-from logs import channels  # noqa: E402
-from logs.errors import LogError  # noqa: E402
-from logs.reader import open_run  # noqa: E402
-from logs.recorder import McapRecorder  # noqa: E402
+from autopilot.recording import FanoutRecorder
+from logs import channels
+from logs.errors import LogError
+from logs.reader import open_run
+from logs.recorder import McapRecorder
 
 
 class ListRecorder:
@@ -82,7 +82,7 @@ def test_raw_channels_round_trip_byte_for_byte(written: tuple[Path, ListRecorder
     path, kept, _ = written
     run = open_run(path)
     for channel in (channels.MAVLINK_IN, channels.MAVLINK_OUT):
-        times, datas = run.raw_messages(channel.topic)
+        _times, datas = run.raw_messages(channel.topic)
         assert datas == [d for _, d in kept.raw[channel.topic]]
         assert run.channel(channel.topic).schema is None
         assert len(run.arrays(channel.topic)["data"]) == len(datas)

@@ -11,8 +11,8 @@ import time
 import pytest
 
 from autopilot.cli import build_parser, main
-from autopilot.exposure import link_exposure
 from autopilot.errors import ConfigError
+from autopilot.exposure import link_exposure
 from autopilot.link import MavlinkLink
 from hil.sim import SimConfig, SimError, Simulator
 

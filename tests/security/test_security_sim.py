@@ -16,8 +16,8 @@ from collections.abc import Callable, Iterator
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
-from hil.sim import SimConfig, run_simulator_process
 from hil.mavlink.signing import SigningConfig, timestamp_now
+from hil.sim import SimConfig, run_simulator_process
 
 KEY = bytes(range(1, 33))
 WRONG_KEY = bytes(range(201, 233))

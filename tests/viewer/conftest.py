@@ -14,7 +14,7 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from synthetic_run import synthetic_records  # noqa: E402
+from synthetic_run import synthetic_records
 
 
 @dataclass(frozen=True)
