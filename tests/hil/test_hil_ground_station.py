@@ -98,7 +98,10 @@ def test_bad_out_addresses_are_refused_before_anything_is_sent(url: str, message
 def test_a_healthy_airborne_fixed_wing_in_its_telemetry(running) -> None:
     with _listener() as ground:
         sim = running(SimConfig(out=(f"udp:127.0.0.1:{ground.getsockname()[1]}",), **QUIET))
-        got = _messages(ground, 5.5)
+        asker = mavlink.MAVLink(None, srcSystem=200, srcComponent=1)  # HOME_POSITION streams at 0.2 Hz: ask for it
+        request = asker.command_long_encode(1, 1, mavlink.MAV_CMD_REQUEST_MESSAGE, 0, mavlink.MAVLINK_MSG_ID_HOME_POSITION, 0, 0, 0, 0, 0, 0)
+        ground.sendto(bytes(request.pack(asker)), ("127.0.0.1", sim.port))
+        got = _messages(ground, 2.0)
     last = {m.get_type(): m for m in got}
     heartbeat = last["HEARTBEAT"]
     assert heartbeat.type == mavlink.MAV_TYPE_FIXED_WING
