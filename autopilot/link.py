@@ -35,6 +35,7 @@ from autopilot.errors import LinkError
 from autopilot.exposure import pin_udp_client
 
 _SOCKET_SCHEMES = ("udpin:", "udpout:", "udp:", "tcp:", "tcpin:")
+_DATAGRAM_SCHEMES = ("udpin:", "udpout:", "udp:")
 _READ_BYTES = 65535
 
 
@@ -50,6 +51,12 @@ def split_serial(url: str) -> tuple[str, int] | None:
         f"connection string {url!r}: allowed: udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT, "
         "tcpin:HOST:PORT, or a serial device with a baud rate such as /dev/ttyUSB0:57600"
     )
+
+
+def delivers_datagrams(url: str | None) -> bool:
+    """Whether a link to ``url`` delivers whole datagrams, one per read (UDP; ``None``, the built-in simulator,
+    is UDP too), rather than a byte stream in which a frame may span reads (serial, TCP)."""
+    return url is None or url.startswith(_DATAGRAM_SCHEMES)
 
 
 def check_url(url: str) -> None:
@@ -91,12 +98,13 @@ class MavlinkLink:
         port = getattr(self._conn, "port", None)
         udp = serial is None and isinstance(port, socket.socket) and port.type == socket.SOCK_DGRAM
         self._udp: socket.socket | None = port if udp and receive_stamps.enable(port) else None
+        #: Whether each read is one whole datagram (:func:`delivers_datagrams`); the bridge parses by it.
+        self.delivers_datagrams = delivers_datagrams(url)
         #: Nanoseconds from the kernel's receipt of the last datagram read to the read (0: unknown).
         self.last_read_age_ns = 0
         self.read_errors = 0
         self.bytes_in = 0
         self.bytes_out = 0
-        self.send_errors = 0
 
     def read(self) -> bytes:
         """One non-blocking read: a UDP datagram, or whatever a stream has waiting (``b""`` if nothing)."""
@@ -143,11 +151,10 @@ class MavlinkLink:
         return bool(readable)
 
     def send(self, data: bytes) -> None:
-        """Send one frame; transport errors are counted, never raised (the loop must go on)."""
+        """Send one frame; a transport error drops it and never raises (the loop must go on)."""
         try:
             self._conn.write(data)
         except OSError:
-            self.send_errors += 1
             return
         self.bytes_out += len(data)
 

@@ -6,13 +6,34 @@ simulated time of the latest frame in lockstep), from which its age is
 computed at each tick. A value that is NaN, infinite or outside the
 aircraft file's plausibility envelope ``[min, max]`` is rejected: it is kept
 (so the failsafe sees that the freshest measurement is bad) but marked with
-the reason.
+the reason. :class:`TickClock` is that tick clock.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+
+
+_NS_PER_US = 1000
+
+
+class TickClock:
+    """The loop's tick clock, on which ages are measured: monotonic nanoseconds in real time; in lockstep the
+    simulated time of the latest ``HIL_STATE_QUATERNION`` (``sim_time_us``, set by the telemetry reader), 0 before
+    the first."""
+
+    __slots__ = ("lockstep", "sim_time_us")
+
+    def __init__(self, *, lockstep: bool) -> None:
+        self.lockstep = lockstep
+        self.sim_time_us: int | None = None
+
+    def stamp(self, mono_ns: int) -> int:
+        """The tick-clock time of monotonic instant ``mono_ns``."""
+        if self.lockstep:
+            return 0 if self.sim_time_us is None else self.sim_time_us * _NS_PER_US
+        return mono_ns
 
 
 @dataclass(frozen=True, slots=True)

@@ -248,14 +248,6 @@ class Signal:
     rate_limit_per_s: float | None = None
     sign: str = ""
 
-    def to_model(self, value: float) -> float:
-        """Engineering units -> model deviation from trim."""
-        return (value - self.trim) / self.per_model_unit
-
-    def from_model(self, deviation: float) -> float:
-        """Model deviation from trim -> engineering units."""
-        return self.trim + self.per_model_unit * deviation
-
 
 @dataclass(frozen=True)
 class ChannelChoice:

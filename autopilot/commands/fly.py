@@ -420,6 +420,7 @@ def run(args: argparse.Namespace) -> int:
     from autopilot.bridge import Bridge
     from autopilot.connection import link_report
     from autopilot.deployment import verify_controller_pin
+    from autopilot.link import delivers_datagrams
     from autopilot.scenario import default_scenario_path, read_scenario_file
     from autopilot.summary import format_summary, summarize
 
@@ -435,7 +436,7 @@ def run(args: argparse.Namespace) -> int:
         sim = placement = None
         if builtin:
             sim, placement, config = _start_simulator(stack, config, aircraft_path, signing)
-        bridge = Bridge(controller, scenario, config)
+        bridge = Bridge(controller, scenario, config, datagrams=delivers_datagrams(config.link.connect))
         duration_s = config.duration_s if config.duration_s is not None else scenario.duration_s
         attachments = _attachments(config, scenario, controller_text, aircraft_text)
         recorder, mcap, rerun, rrd = _recorders(

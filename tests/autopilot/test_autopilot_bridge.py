@@ -353,10 +353,11 @@ def test_measurements_read_from_their_fields_are_the_message_path(paper, vehicle
     # same. A datagram with anything else in it takes the message path. prepare_tick (done before a real-time wait,
     # sometimes for another instant) must not change a tick either.
     fields, objects = (Bridge(paper.controller, _scenario(), FlyConfig(link=LinkConfig(measurement=measurement))) for _ in range(2))
-    objects._field_readers = {}
+    objects.telemetry._field_readers = {}
     read_by_fields: list[int] = []
-    for msg_id, read in list(fields._field_readers.items()):
-        fields._field_readers[msg_id] = lambda v, a, read=read, msg_id=msg_id: (read_by_fields.append(msg_id), read(v, a))
+    readers = fields.telemetry._field_readers
+    for msg_id, read in list(readers.items()):
+        readers[msg_id] = lambda v, a, read=read, msg_id=msg_id: (read_by_fields.append(msg_id), read(v, a))
     vehicle, stranger = vehicle_encoder(), vehicle_encoder(system=7)
     for k in range(120):
         t = k * PERIOD_NS + 100

@@ -69,7 +69,7 @@ def test_flies_through_a_cable_pull_without_restart(controller_file, pty_vehicle
             timing=TimingConfig(rate_hz=50.0),
             logging=LoggingConfig(run_log="none"),
         )
-        bridge = Bridge(controller, scenario, config)
+        bridge = Bridge(controller, scenario, config, datagrams=False)  # a serial link is a byte stream
         events: dict[str, float] = {}
 
         def cable() -> None:

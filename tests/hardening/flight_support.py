@@ -65,9 +65,13 @@ class ThreadFlight:
 
     def __init__(self, controller: ControllerFile, scenario: Any, config: FlyConfig, *, duration_s: float,
                  recorder: Any = None) -> None:
-        self.bridge = Bridge(controller, scenario, config)
         self.link = MavlinkLink(config.link.connect, source_system=config.link.source_system,
                                 source_component=config.link.source_component)
+        try:
+            self.bridge = Bridge(controller, scenario, config, datagrams=self.link.delivers_datagrams)
+        except BaseException:
+            self.link.close()
+            raise
         self.recorder = NullRecorder() if recorder is None else recorder
         self.stop = StopFlag()
         self.result: FlightResult | None = None
