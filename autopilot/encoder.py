@@ -21,7 +21,7 @@ class FrameEncoder:
     message objects :meth:`pack` takes.
     """
 
-    __slots__ = ("mav", "system_id", "component_id", "seq")
+    __slots__ = ("component_id", "mav", "seq", "system_id")
 
     def __init__(self, system_id: int, component_id: int) -> None:
         self.mav = mavlink.MAVLink(None, srcSystem=system_id, srcComponent=component_id)

@@ -12,7 +12,13 @@ released) every tick until healthy again, when the law re-engages bumplessly
 from __future__ import annotations
 
 from autopilot.telemetry import Sample
-from autopilot.tick_records import LEVEL_DEBUG, LEVEL_ERROR, LEVEL_INFO, BridgeCounters, Records
+from autopilot.tick_records import (
+    LEVEL_DEBUG,
+    LEVEL_ERROR,
+    LEVEL_INFO,
+    BridgeCounters,
+    Records,
+)
 
 _NS_PER_S = 1_000_000_000
 
@@ -24,8 +30,17 @@ class Failsafe:
     not flying (``"trim"``, ``"override released"``), for the failsafe's event.
     """
 
-    __slots__ = ("_timeout_ns", "_timeout_ticks", "_heartbeat_timeout_ns", "_heartbeat_timeout_s", "_released",
-                 "_records", "_counters", "engaged", "reason")
+    __slots__ = (
+        "_counters",
+        "_heartbeat_timeout_ns",
+        "_heartbeat_timeout_s",
+        "_records",
+        "_released",
+        "_timeout_ns",
+        "_timeout_ticks",
+        "engaged",
+        "reason",
+    )
 
     def __init__(
         self, *, period_ns: int, telemetry_timeout_ticks: int, heartbeat_timeout_s: float, released: str,

@@ -19,7 +19,7 @@ class Setpoints:
     """Base + scenario offsets for the controller inputs ``inputs`` (airspeed, pitch: ``name``, ``trim``,
     ``min``, ``max``); a base outside their envelope is refused."""
 
-    __slots__ = ("scenario", "_base", "_offsets_at")
+    __slots__ = ("_base", "_offsets_at", "scenario")
 
     def __init__(self, scenario: Scenario, inputs: Sequence[Any]) -> None:
         base = [s.trim if b is None else b for s, b in zip(inputs, scenario.base)]

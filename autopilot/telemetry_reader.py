@@ -31,7 +31,12 @@ from typing import Any
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from autopilot.telemetry import Sample, TickClock, pitch_roll_from_quaternion, plausibility
+from autopilot.telemetry import (
+    Sample,
+    TickClock,
+    pitch_roll_from_quaternion,
+    plausibility,
+)
 from autopilot.tick_records import LEVEL_WARNING, BridgeCounters, Records
 from hil.mavlink import codec
 

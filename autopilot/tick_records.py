@@ -49,7 +49,7 @@ class BridgeCounters:
 class Deferred:
     """A record payload built when the tick's records are taken, after its command is out (``build(*args)``)."""
 
-    __slots__ = ("build", "args")
+    __slots__ = ("args", "build")
 
     def __init__(self, build: Any, *args: Any) -> None:
         self.build, self.args = build, args
@@ -96,7 +96,7 @@ def true_state_payload(
 class Records:
     """The records and human-readable event messages since they were last taken."""
 
-    __slots__ = ("pending", "messages")
+    __slots__ = ("messages", "pending")
 
     def __init__(self) -> None:
         self.pending: list[Record] = []
