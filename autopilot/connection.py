@@ -24,7 +24,7 @@ from types import TracebackType
 from typing import Any
 
 from autopilot.errors import ConfigError, LinkError
-from autopilot.link import MavlinkLink, split_serial
+from autopilot.link import MavlinkLink, delivers_datagrams
 from autopilot.signing import SignedLink
 
 class ReconnectingLink:
@@ -54,6 +54,8 @@ class ReconnectingLink:
         self._sleep = sleep
         self._link: Any = open_transport()
         self.url: str = self._link.url
+        #: Whether each read is one whole datagram (:func:`autopilot.link.delivers_datagrams` of ``url``).
+        self.delivers_datagrams = delivers_datagrams(self.url)
         self._backoff_s = reconnect_initial_s
         self._next_try = 0.0
         self.losses = 0
@@ -167,8 +169,7 @@ def open_flight_link(
         transport, reconnect_initial_s=reconnect_initial_s, reconnect_max_s=reconnect_max_s
     )
     if signing is not None:
-        datagrams = split_serial(url) is None and url.startswith(("udpin:", "udpout:", "udp:"))
-        link = SignedLink(link, signing, datagrams=datagrams)
+        link = SignedLink(link, signing, datagrams=link.delivers_datagrams)
     return link
 
 

@@ -57,7 +57,9 @@ class Failsafe:
         #: Why the law did not fly the last tick (``None`` when it did).
         self.reason: str | None = "not yet engaged"
 
-    def check(self, now_ns: int, heartbeat_stamp_ns: int | None, airspeed: Sample | None, pitch: Sample | None) -> str | None:
+    def check(
+        self, now_ns: int, heartbeat_stamp_ns: int | None, airspeed: Sample | None, pitch: Sample | None
+    ) -> str | None:
         """Why the law may not fly at tick-clock time ``now_ns``, or ``None`` when it may."""
         if heartbeat_stamp_ns is None:
             return "no vehicle heartbeat yet"
@@ -87,7 +89,8 @@ class Failsafe:
         return True
 
     def disengage(self, reason: str, tick_mono_ns: int, flight_time_s: float) -> None:
-        """An unhealthy tick: a ``failsafe`` event when the law was flying, a ``waiting`` one when the reason changed."""
+        """An unhealthy tick: a ``failsafe`` event when the law was flying, else a ``waiting`` one when the
+        reason changed."""
         if self.engaged:
             self.engaged = False
             self._counters.failsafes += 1

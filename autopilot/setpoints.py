@@ -22,8 +22,8 @@ class Setpoints:
     __slots__ = ("_base", "_offsets_at", "scenario")
 
     def __init__(self, scenario: Scenario, inputs: Sequence[Any]) -> None:
-        base = [s.trim if b is None else b for s, b in zip(inputs, scenario.base)]
-        for signal, value in zip(inputs, base):
+        base = [s.trim if b is None else b for s, b in zip(inputs, scenario.base, strict=True)]
+        for signal, value in zip(inputs, base, strict=True):
             if reason := plausibility(value, signal.min, signal.max, f"base setpoint {signal.name}"):
                 raise ConfigError(f"scenario {scenario.name}: {reason}")
         self.scenario = scenario

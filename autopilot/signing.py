@@ -142,6 +142,8 @@ class SignedLink:
     ) -> None:
         self._link = link
         self._datagrams = datagrams
+        #: What the link delivers (``datagrams``), for the bridge's parser.
+        self.delivers_datagrams = datagrams
         self.checker = SignatureChecker(config, wall_clock=wall_clock)
         checker = self.checker
         self._signer = FrameSigner(config, wall_clock=wall_clock, floor=lambda: checker.highest_timestamp)

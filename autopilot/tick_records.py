@@ -68,11 +68,13 @@ def telemetry_payload(
     keys: tuple[str, ...], values: tuple[float, ...],
 ) -> dict[str, Any]:
     """A ``/telemetry`` payload: ``keys`` of ``values`` (a non-finite value as ``None``), the other fields ``None``."""
-    payload: dict[str, Any] = {"arrival_mono_ns": arrival_mono_ns, "message": message, "vehicle_time_us": vehicle_time_us}
+    payload: dict[str, Any] = {
+        "arrival_mono_ns": arrival_mono_ns, "message": message, "vehicle_time_us": vehicle_time_us,
+    }
     payload.update(dict.fromkeys(_TELEMETRY_FIELDS))
     payload["accepted"] = reason is None
     payload["reject_reason"] = reason
-    for key, value in zip(keys, values):
+    for key, value in zip(keys, values, strict=True):
         payload[key] = value if math.isfinite(value) else None
     return payload
 

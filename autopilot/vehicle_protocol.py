@@ -191,7 +191,8 @@ class VehicleProtocol:
             if self._send_disturbances:
                 params = [float(v) for v in (e0 + [0.0] * _USER_1_PARAMS)[:_USER_1_PARAMS]]
                 encoder = self._encoder
-                out.append(encoder.pack(encoder.mav.command_long_encode(*self._target, mavlink.MAV_CMD_USER_1, 0, *params)))
+                impulse = encoder.mav.command_long_encode(*self._target, mavlink.MAV_CMD_USER_1, 0, *params)
+                out.append(encoder.pack(impulse))
                 self._records.event(tick_mono_ns, LEVEL_INFO, "disturbance", f"impulse disturbance e0 = {e0} sent")
             else:
                 self._records.event(

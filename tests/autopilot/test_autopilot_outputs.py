@@ -11,7 +11,7 @@ from pymavlink.dialects.v20 import common as mavlink
 from autopilot.config import RcChannel, RcMapping, WingLeveller
 from autopilot.encoder import FrameEncoder
 from autopilot.outputs import HilOutput, RcOverrideOutput, aileron_pwm
-from hil import codec
+from hil.mavlink import codec
 
 ELEVATOR = SimpleNamespace(min=-0.35, max=0.35)
 
@@ -29,7 +29,7 @@ def test_hil_output_normalises_the_elevator_and_arms_while_engaged() -> None:
     assert msg.controls[1] == pytest.approx(0.5) and msg.controls[3] == pytest.approx(0.6)
     assert msg.time_usec == 40_000 and msg.mode == mavlink.MAV_MODE_FLAG_SAFETY_ARMED and msg.flags == 1
     before_any_frame = _one(output.command(-0.35, 0.0, False, None, 1.25, None)[0])
-    assert before_any_frame.time_usec == 1_250_000 and before_any_frame.mode == 0 and before_any_frame.controls[1] == -1.0
+    assert (before_any_frame.time_usec, before_any_frame.mode, before_any_frame.controls[1]) == (1_250_000, 0, -1.0)
     last = _one(output.stop(0.0, 0.6, None))
     assert (last.time_usec, last.mode, last.flags, last.controls[1]) == (0, 0, 1, 0.0)
     assert (last.get_srcSystem(), last.get_srcComponent(), last.get_seq()) == (255, 191, 2)

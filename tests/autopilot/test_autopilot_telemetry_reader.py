@@ -7,10 +7,12 @@ import math
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
+from autopilot.connection import open_flight_link
 from autopilot.link import MavlinkLink, delivers_datagrams
 from autopilot.telemetry import TickClock
 from autopilot.telemetry_reader import TelemetryReader
 from autopilot.tick_records import BridgeCounters, Records, built
+from hil.mavlink.signing import SigningConfig
 
 
 class _Envelope:
@@ -54,7 +56,7 @@ def test_implausible_values_are_kept_rejected_and_counted(vehicle_encoder) -> No
     assert "outside the envelope" in reader.pitch.reject_reason
     assert counters.rejected == {"airspeed": 1, "pitch": 1}
     taken, messages = records.take()
-    assert [name for name in messages] == ["rejected airspeed is nan", "rejected " + reader.pitch.reject_reason]
+    assert list(messages) == ["rejected airspeed is nan", "rejected " + reader.pitch.reject_reason]
     telemetry = [payload for topic, _, payload in built(taken) if topic == "/telemetry"]
     assert [p["accepted"] for p in telemetry] == [False, False] and telemetry[0]["airspeed_m_s"] is None
 
@@ -67,7 +69,8 @@ def test_other_systems_are_counted_and_other_messages_handed_on(vehicle_encoder)
     reader.read(vehicle.heartbeat(), 30)
     assert reader.airspeed is None
     assert counters.other_system == 2 and counters.messages == 4
-    assert others == [("HEARTBEAT", mavlink.MAVLINK_MSG_ID_HEARTBEAT, 20), ("HEARTBEAT", mavlink.MAVLINK_MSG_ID_HEARTBEAT, 30)]
+    heartbeat = mavlink.MAVLINK_MSG_ID_HEARTBEAT
+    assert others == [("HEARTBEAT", heartbeat, 20), ("HEARTBEAT", heartbeat, 30)]
 
 
 def test_hil_state_sets_the_lockstep_clock_and_the_true_state(vehicle_encoder) -> None:
@@ -128,6 +131,11 @@ def test_the_link_says_whether_it_delivers_datagrams(url, datagrams) -> None:
     assert delivers_datagrams(url) is datagrams
 
 
-def test_an_open_udp_link_delivers_datagrams(free_udp_port) -> None:
-    with MavlinkLink(f"udpin:127.0.0.1:{free_udp_port}") as link:
+@pytest.mark.parametrize("signed", [False, True])
+def test_an_open_udp_link_says_it_delivers_datagrams(free_udp_port, signed) -> None:
+    url = f"udpin:127.0.0.1:{free_udp_port}"
+    with MavlinkLink(url) as link:
         assert link.delivers_datagrams is True
+    signing = SigningConfig(bytes(range(1, 33))) if signed else None
+    with open_flight_link(url, source_system=255, source_component=191, signing=signing) as stack:
+        assert stack.delivers_datagrams is True  # through the reconnecting (and the signing) layer

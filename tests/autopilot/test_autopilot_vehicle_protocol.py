@@ -60,7 +60,9 @@ def test_heartbeats_then_interval_requests_retried_until_acked(vehicle_encoder, 
     again = _sent(protocol, 1_040_000_000, decode)
     assert [m.get_type() for m in again] == ["HEARTBEAT", "COMMAND_LONG", "COMMAND_LONG"]
     assert {m.confirmation for m in again[1:]} == {1}
-    ack = vehicle.mav.command_ack_encode(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, mavlink.MAV_RESULT_ACCEPTED, 0, 0, 255, 191)
+    ack = vehicle.mav.command_ack_encode(
+        mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, mavlink.MAV_RESULT_ACCEPTED, 0, 0, 255, 191
+    )
     _hear(protocol, bytes(ack.pack(vehicle.mav)), 1_050_000_000)
     assert _sent(protocol, 2_100_000_000, decode)[1:] == []  # acknowledged: no more requests
     protocol.ask_again()  # e.g. a vehicle rebooted: its streams are gone
@@ -80,12 +82,14 @@ def test_do_change_speed_from_the_vehicle_or_the_gcs_only(vehicle_encoder, decod
     _hear(protocol, gcs.change_speed(220.0, target_component=5), 50)  # another component of ours: not for us
     assert setpoints.at(0.0)[0] == pytest.approx(210.0) and counters.speed_changes == 1
     acks = [m for m in _sent(protocol, 60, decode) if m.get_type() == "COMMAND_ACK"]
-    assert [m.result for m in acks] == [mavlink.MAV_RESULT_ACCEPTED, mavlink.MAV_RESULT_DENIED, mavlink.MAV_RESULT_ACCEPTED]
+    accepted, denied = mavlink.MAV_RESULT_ACCEPTED, mavlink.MAV_RESULT_DENIED
+    assert [m.result for m in acks] == [accepted, denied, accepted]
     assert {(m.target_system, m.target_component) for m in acks} == {(250, 190)}
     assert [m for m in _sent(protocol, 80, decode) if m.get_type() == "COMMAND_ACK"] == []  # each ack sent once
     _, messages = records.take()
     assert messages[0] == "airspeed setpoint base set to 210 m/s by system 250"
-    assert messages[1].startswith("refused DO_CHANGE_SPEED airspeed 900") and messages[2].endswith("no change requested")
+    assert messages[1].startswith("refused DO_CHANGE_SPEED airspeed 900")
+    assert messages[2].endswith("no change requested")
 
 
 def test_other_commands_are_acked_unsupported(vehicle_encoder, decode) -> None:
