@@ -156,8 +156,8 @@ def _output(encoder: FrameEncoder, elevator: Any, config: FlyConfig) -> HilOutpu
     if config.output.kind == "hil":
         return HilOutput(encoder, elevator, lockstep=config.timing.lockstep)
     return RcOverrideOutput(
-        encoder, elevator, rc=config.output.rc, wing_leveller=config.output.wing_leveller, target_system=config.link.target_system,
-        target_component=config.link.target_component,
+        encoder, elevator, rc=config.output.rc, wing_leveller=config.output.wing_leveller,
+        target_system=config.link.target_system, target_component=config.link.target_component,
     )
 
 
@@ -194,16 +194,17 @@ class Bridge:
         self.counters = BridgeCounters()
         self._records = records = Records()
         self.clock = clock = TickClock(lockstep=config.timing.lockstep)
-        encoder = FrameEncoder(config.link.source_system, config.link.source_component)
+        link = config.link
+        encoder = FrameEncoder(link.source_system, link.source_component)
         self.protocol = VehicleProtocol(
             encoder=encoder, clock=clock, records=records, counters=self.counters, setpoints=self.setpoints,
-            airspeed=airspeed, target_system=config.link.target_system, target_component=config.link.target_component,
-            gcs_system=config.link.gcs_system, streams=MEASURED_BY[config.link.measurement], period_ns=config.timing.period_ns,
-            heartbeat_interval_s=config.link.heartbeat_interval_s, disturbances=scenario.disturbances,
+            airspeed=airspeed, target_system=link.target_system, target_component=link.target_component,
+            gcs_system=link.gcs_system, streams=MEASURED_BY[link.measurement], period_ns=config.timing.period_ns,
+            heartbeat_interval_s=link.heartbeat_interval_s, disturbances=scenario.disturbances,
             send_disturbances=config.simulator.disturbances,
         )
         self.telemetry = TelemetryReader(
-            airspeed=airspeed, pitch=pitch, measurement=config.link.measurement, target_system=config.link.target_system,
+            airspeed=airspeed, pitch=pitch, measurement=link.measurement, target_system=link.target_system,
             datagrams=datagrams, clock=clock, records=records, counters=self.counters,
             on_message=self.protocol.on_message,
         )
