@@ -44,6 +44,7 @@ from autopilot.encoder import FrameEncoder
 from autopilot.errors import ConfigError
 from autopilot.health import Failsafe
 from autopilot.law import ControlLaw
+from autopilot.link import delivers_datagrams
 from autopilot.outputs import HilOutput, RcOverrideOutput
 from autopilot.scenario import Scenario, parse_scenario_toml
 from autopilot.setpoints import Setpoints
@@ -228,7 +229,6 @@ class Bridge:
         ``datagrams`` ``None``: what the link of the config's ``connect`` delivers
         (:func:`autopilot.link.delivers_datagrams`), as in the run.
         """
-        from autopilot.link import delivers_datagrams
         from design.controller_file import parse_controller_document
 
         controller = parse_controller_document(controller_json, source=f"{source}: controller.json")
