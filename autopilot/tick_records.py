@@ -148,11 +148,6 @@ class Records:
         self.messages.clear()
         return records, messages
 
-    def clear(self) -> None:
-        """Forget every record and message."""
-        self.pending.clear()
-        self.messages.clear()
-
 
 def append_tick_records(
     records: list[Any], out: Any, *, output: str, elevator_norm: float, elevator_pwm_us: int | None,

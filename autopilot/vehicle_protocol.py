@@ -199,7 +199,3 @@ class VehicleProtocol:
                     tick_mono_ns, LEVEL_WARNING, "disturbance",
                     f"impulse disturbance e0 = {e0} skipped (sim_disturbances is off)",
                 )
-
-    def drop_acks(self) -> None:
-        """Forget the acks owed (a rehearsal's)."""
-        self._pending_acks.clear()
