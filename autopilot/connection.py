@@ -23,9 +23,10 @@ from collections.abc import Callable
 from types import TracebackType
 from typing import Any
 
-from autopilot.errors import ConfigError, LinkError
+from autopilot.errors import LinkError
 from autopilot.link import MavlinkLink, delivers_datagrams
 from autopilot.signing import SignedLink
+
 
 class ReconnectingLink:
     """A link that reopens its transport after a failed read, with exponential backoff.

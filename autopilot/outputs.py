@@ -52,7 +52,7 @@ def pwm_us(norm: float, channel: RcChannel) -> int:
         value = channel.pwm_trim + norm * (channel.pwm_max - channel.pwm_trim)
     else:
         value = channel.pwm_trim + norm * (channel.pwm_trim - channel.pwm_min)
-    return int(round(value))  # noqa: RUF046 - an int for a numpy float too (numpy < 2 rounds to a float)
+    return int(round(value))
 
 
 def release_value(channel_number: int) -> int:
@@ -121,7 +121,7 @@ class HilOutput:
         """The tick's packet for ``(elevator_rad, throttle_norm)``, stamped with the simulator's time
         (``flight_time_s`` before any frame came); ``roll`` is not used on this path."""
         elevator_norm = normalised(elevator, self._lo, self._hi)
-        time_usec = sim_time_us if sim_time_us is not None else int(round(flight_time_s * 1e6))  # noqa: RUF046 - an int for a numpy float too
+        time_usec = sim_time_us if sim_time_us is not None else int(round(flight_time_s * 1e6))
         packet = self._encoder.pack_fields(
             _HIL_ACTUATOR_CONTROLS,
             time_usec,

@@ -24,8 +24,8 @@ import struct
 import time
 from collections import Counter
 from collections.abc import Callable
-from types import TracebackType
 from pathlib import Path
+from types import TracebackType
 from typing import Any
 
 from pymavlink.dialects.v20 import common as mavlink
@@ -147,7 +147,7 @@ class SignedLink:
         self.checker = SignatureChecker(config, wall_clock=wall_clock)
         checker = self.checker
         self._signer = FrameSigner(config, wall_clock=wall_clock, floor=lambda: checker.highest_timestamp)
-        self.framing: Counter[str] = Counter({kind: 0 for kind in FRAMING_KINDS})
+        self.framing: Counter[str] = Counter(dict.fromkeys(FRAMING_KINDS, 0))
         self.unsignable = 0
         self._tail = b""
 

@@ -16,9 +16,9 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from autopilot.bridge import Bridge
 from autopilot.config import FlyConfig
+from autopilot.flight_series import FlightResult
 from autopilot.link import MavlinkLink
 from autopilot.recording import NullRecorder
-from autopilot.flight_series import FlightResult
 from autopilot.runner import StopFlag, fly
 from design.controller_file import ControllerFile
 
