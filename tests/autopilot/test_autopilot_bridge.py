@@ -92,7 +92,7 @@ def test_replay_from_texts_is_bit_identical(paper, vehicle_encoder) -> None:
     # What replay does: a Bridge built from the attached texts, fed the same packets at the same instants.
     config = FlyConfig(timing=TimingConfig(lockstep=True))
     scenario = _scenario()
-    bridge, _, outs, chunks = _lockstep_flight(paper, scenario, 300, config, vehicle_encoder)
+    _bridge, _, outs, chunks = _lockstep_flight(paper, scenario, 300, config, vehicle_encoder)
     replay = Bridge.from_texts(paper.text, SCENARIO, config.to_toml())
     index = 0
     for out in outs:
@@ -239,7 +239,7 @@ def test_rc_override_pwm_channels_and_release(paper, vehicle_encoder, decode) ->
     assert (override.chan2_raw, override.chan3_raw) == (1529, 1600)
     assert override.chan1_raw == 65535 and override.chan4_raw == 65535 and override.chan9_raw == 0
     assert override.target_system == 1
-    command = [r[2] for r in out.records if r[0] == "/command"][0]
+    command = next(r[2] for r in out.records if r[0] == "/command")
     assert (command["elevator_pwm_us"], command["throttle_pwm_us"]) == (1529, 1600)
     bridge.on_packet(vehicle.vfr_hud(math.inf), 20)
     (released,) = [m for m in decode(bridge.tick(30, 0.02).packets) if m.get_type() == "RC_CHANNELS_OVERRIDE"]

@@ -8,6 +8,7 @@ counters while it flies; every wait is bounded.
 
 from __future__ import annotations
 
+import itertools
 import math
 import threading
 from typing import Any
@@ -82,7 +83,7 @@ class ThreadFlight:
     def _run(self) -> None:
         try:
             self.result = fly(self.bridge, self.link, self.recorder, duration_s=self._duration_s, stop=self.stop)
-        except BaseException as exc:  # handed to the test in finish()
+        except BaseException as exc:  # noqa: BLE001 - whatever ends the flight is handed to the test in finish()
             self.error = exc
 
     def __enter__(self) -> ThreadFlight:
@@ -148,7 +149,7 @@ def reengage_jumps(recorder: ListRecorder) -> list[tuple[float, float]]:
     """At each engage after a disengaged tick: the command's change from the tick before (bumpless: 0)."""
     commands = [p for _, p in recorder.topic("/command")]
     jumps = []
-    for before, now in zip(commands, commands[1:]):
+    for before, now in itertools.pairwise(commands):
         if now["engaged"] and not before["engaged"]:
             jumps.append((abs(now["elevator_rad"] - before["elevator_rad"]), abs(now["throttle_norm"] - before["throttle_norm"])))
     return jumps
