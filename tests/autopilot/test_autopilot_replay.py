@@ -19,6 +19,9 @@ import pytest
 from autopilot.replay import replay_run
 from logs.reader import open_run
 
+#: Flies its own run first (about 6 s): slow; the fast suite replays the demo bit-identically in test_autopilot_demo.
+pytestmark = pytest.mark.slow
+
 ROOT = Path(__file__).resolve().parents[2]
 SCENARIO = ROOT / "tests" / "data" / "sample_scenario.toml"
 #: Long enough for the airspeed and the pitch step of the sample scenario.

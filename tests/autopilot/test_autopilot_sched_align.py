@@ -175,6 +175,7 @@ def test_without_realign_after_the_alignment_is_once():
         PhaseAligner(PERIOD, settle_ticks=0, samples=16, realign_after=0)
 
 
+@pytest.mark.slow
 def test_a_low_cpu_flight_ticks_on_its_deadlines_with_one_wake_up_each(paper, list_recorder) -> None:
     from hil.sim import SimConfig, run_simulator_process
 

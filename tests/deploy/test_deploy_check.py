@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import os
 
+import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
 from autopilot.cli import main
@@ -61,6 +62,7 @@ def test_check_passes_against_the_signed_simulator_and_sends_only_heartbeats(
     assert after["rejected_total"] == 0  # signed with the right key
 
 
+@pytest.mark.slow
 def test_check_fails_when_the_key_differs_or_nothing_answers(
     tmp_path, controller_file, controller_sha256, free_udp_port, capsys
 ) -> None:

@@ -251,6 +251,7 @@ def test_a_non_finite_attitude_quaternion_is_rejected_not_read_as_90_degrees(pap
     assert bridge.counters.rejected["pitch"] == 2
 
 
+@pytest.mark.slow
 def test_simulator_survives_the_commands_that_once_killed_it() -> None:
     """Found by the fuzz: a huge message interval read back, and a huge impulse, each killed the simulator;
     a request to stop HEARTBEAT made it look dead."""

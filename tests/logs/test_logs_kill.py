@@ -15,6 +15,9 @@ from logs import channels
 from logs.errors import LogFormatError
 from logs.reader import open_run
 
+#: A flight killed with SIGKILL (about 7 s): slow; the fast suite reads damaged files in test_logs_damaged.
+pytestmark = pytest.mark.slow
+
 ROOT = Path(__file__).resolve().parents[2]
 #: The issue's promise: a kill loses at most the last second (the recorder flushes every 0.5 s).
 MAX_LOSS_NS = 1_000_000_000

@@ -12,6 +12,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "data"))
 from regenerate_sample import SAMPLE
 
 
+@pytest.mark.slow
 def test_plot_is_written_said_so_and_never_overwritten_without_force(tmp_path, capsys):
     from autopilot.cli import main
 

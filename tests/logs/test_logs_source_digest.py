@@ -5,6 +5,8 @@ from __future__ import annotations
 import shutil
 from pathlib import Path
 
+import pytest
+
 from logs.reader import open_run
 from logs.recorder import McapRecorder
 from logs.run_file import source_digest
@@ -46,6 +48,7 @@ def test_log_info_shows_the_digest(tmp_path: Path) -> None:
     assert f"(source sha256 {source_digest()[:16]})" in format_info(info)
 
 
+@pytest.mark.slow
 def test_replay_says_when_the_run_was_flown_by_other_code(tmp_path: Path) -> None:
     import os
     import subprocess
