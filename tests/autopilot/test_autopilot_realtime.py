@@ -89,6 +89,7 @@ def test_failsafe_rc_override_and_release_over_udp(paper, free_udp_port, fake_ve
     assert by_tick[trip]["engaged"] is False
 
 
+@pytest.mark.slow
 def test_sigterm_stops_cleanly_releasing_and_closing_the_log(paper, free_udp_port, fake_vehicle, tmp_path) -> None:
     from logs.reader import open_run
 

@@ -39,6 +39,7 @@ def _types(datagrams: list[bytes]) -> list[str]:
     return out
 
 
+@pytest.mark.slow
 def test_check_passes_against_the_signed_simulator_and_sends_only_heartbeats(
     tmp_path, controller_file, controller_sha256, udp_tap, capsys
 ) -> None:

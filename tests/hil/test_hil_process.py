@@ -77,6 +77,7 @@ def test_a_start_up_error_is_reported(free_udp_port):
             pass
 
 
+@pytest.mark.slow
 def test_cli_runs_until_ctrl_c(free_udp_port, repo_root, make_client):
     env = {**os.environ, "PYTHONPATH": str(repo_root)}
     process = subprocess.Popen(
