@@ -42,6 +42,7 @@ from hil.mavlink.signing import (
     frame_length,
     key_file_warning,
     key_from_passphrase,
+    passphrase_in,
     read_key_file,
 )
 
@@ -91,13 +92,10 @@ def passphrase_note(passphrase: str) -> str | None:
 def _key_file_passphrase_note(key_file: str) -> str | None:
     """:func:`passphrase_note` for a key file that holds a passphrase (not 32 raw bytes or 64 hex digits)."""
     try:
-        data = Path(key_file).read_bytes()
-        text = data.decode("utf-8").strip()
-    except (OSError, UnicodeDecodeError):
+        passphrase = passphrase_in(Path(key_file).read_bytes())
+    except OSError:
         return None
-    if len(data) == 32 or (len(text) == 64 and all(c in "0123456789abcdefABCDEF" for c in text)):
-        return None
-    return passphrase_note(text)
+    return None if passphrase is None else passphrase_note(passphrase)
 
 
 def _joined(*warnings: str | None) -> str | None:

@@ -82,6 +82,24 @@ def key_from_passphrase(passphrase: str) -> bytes:
     return hashlib.sha256(passphrase.encode("utf-8")).digest()
 
 
+def passphrase_in(data: bytes) -> str | None:
+    """The passphrase a key file's bytes hold, or None when they hold the key itself.
+
+    32 bytes are a raw key and 64 hexadecimal digits (surrounding white space
+    removed) a written one; any other UTF-8 text is a passphrase. None too for
+    bytes that are not UTF-8 text.
+    """
+    if len(data) == KEY_BYTES:
+        return None
+    try:
+        text = data.decode("utf-8").strip()
+    except UnicodeDecodeError:
+        return None
+    if len(text) == 2 * KEY_BYTES and all(c in "0123456789abcdefABCDEF" for c in text):
+        return None
+    return text
+
+
 def parse_key_bytes(data: bytes, *, source: str = "signing key") -> bytes:
     """The key held by the bytes of a key file.
 
@@ -103,10 +121,8 @@ def parse_key_bytes(data: bytes, *, source: str = "signing key") -> bytes:
             ) from exc
         if not text:
             raise SigningKeyError(f"{source}: empty; allowed: 32 raw bytes, 64 hex digits or a passphrase")
-        if len(text) == 2 * KEY_BYTES and all(c in "0123456789abcdefABCDEF" for c in text):
-            key = bytes.fromhex(text)
-        else:
-            key = key_from_passphrase(text)
+        passphrase = passphrase_in(data)
+        key = bytes.fromhex(text) if passphrase is None else key_from_passphrase(passphrase)
     if not any(key):
         raise SigningKeyError(f"{source}: the all-zero key means 'signing off' in MAVLink; allowed: any other key")
     return key
